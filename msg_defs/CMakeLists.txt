@@ -1,0 +1,25 @@
+cmake_minimum_required(VERSION 3.16)
+project(retarget_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ForcePlate.msg"
+  "msg/MocapFrame.msg"
+  "msg/ClipInfo.msg"
+  "msg/Footprint.msg"
+  "msg/RobotMotion.msg"
+  "msg/BalanceDebug.msg"
+  "msg/SimStatus.msg"
+  "srv/MapDynamic.srv"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs trajectory_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

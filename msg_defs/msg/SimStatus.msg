@@ -1,0 +1,9 @@
+# Robot-bridge status: simulation time and fall detection.
+std_msgs/Header header
+uint64 tick
+float64 sim_time_s
+float64 real_time_factor
+bool fell
+string fall_reason
+bool left_foot_contact
+bool right_foot_contact

@@ -1,0 +1,70 @@
+"""YAML config in the ROS parameter-file form (``<node or /**>: ros__parameters: {...}``).
+
+The same files feed nodes (``--params-file``) and the ROS-free library; this module reads them
+for the library side.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from .errors import ConfigError
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def config_dir() -> Path:
+    """The config/ folder: the source tree's, else the installed share/retarget_ros/config."""
+    candidates = [PACKAGE_ROOT / "config"]
+    import sys
+
+    candidates.append(Path(sys.prefix) / "share" / "retarget_ros" / "config")
+    for c in candidates:
+        if c.is_dir():
+            return c
+    raise ConfigError(f"no config folder found (looked in {', '.join(map(str, candidates))})")
+
+
+def load_ros_params(path: str | Path, node_name: str | None = None) -> dict:
+    """The ``ros__parameters`` of ``/**`` merged with those of ``node_name`` (node wins)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    params: dict = {}
+    for key in ("/**", node_name):
+        if key and key in doc:
+            section = doc[key]
+            if not isinstance(section, dict) or "ros__parameters" not in section:
+                raise ConfigError(f"{path}: section '{key}' has no 'ros__parameters'")
+            _merge(params, section["ros__parameters"])
+    if not params:
+        raise ConfigError(f"{path}: no 'ros__parameters' under '/**'" + (f" or '{node_name}'" if node_name else ""))
+    return params
+
+
+def _merge(into: dict, new: dict) -> None:
+    for k, v in new.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v
+
+
+def resolve_named(kind: str, name_or_path: str) -> Path:
+    """'g1' -> config/robots/g1.yaml; a path is returned as is."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.is_file():
+        if not p.is_file():
+            raise ConfigError(f"{p}: config file not found")
+        return p
+    candidate = config_dir() / kind / f"{name_or_path}.yaml"
+    if not candidate.is_file():
+        known = sorted(x.stem for x in (config_dir() / kind).glob("*.yaml"))
+        raise ConfigError(f"unknown {kind[:-1]} '{name_or_path}' (known: {', '.join(known) or 'none'})")
+    return candidate

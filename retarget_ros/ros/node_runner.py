@@ -1,0 +1,37 @@
+"""One way to run a node: project ROS environment, spin, clean shutdown on Ctrl-C or SIGTERM."""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import RetargetError
+from ..ros_env import apply_ros_environment
+
+
+def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
+    apply_ros_environment()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        try:
+            node = node_factory()
+        except (RetargetError, ValueError, OSError) as exc:  # bad parameters or input: one line, no traceback
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0
