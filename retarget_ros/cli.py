@@ -48,7 +48,12 @@ def cmd_graph(args) -> int:
     except NodeDied as exc:
         print(f"error: {exc}; stopping the graph", file=sys.stderr, flush=True)
         return 3
-    except TimeoutError as exc:
+    except (RuntimeError, TimeoutError) as exc:
+        # A node that died mid-request shows up first as a failed call: name the node, not the call.
+        died = graph.failure_within(2.0)
+        if died is not None:
+            print(f"error: {died}; stopping the graph", file=sys.stderr, flush=True)
+            return 3
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 4
     except KeyboardInterrupt:

@@ -167,6 +167,12 @@ class Graph:
             if own:
                 probe.close()
 
+    def failure_within(self, timeout_s: float) -> "NodeDied | None":
+        """The node death recorded now or within timeout_s (woken by the exit itself)."""
+        with self._event:
+            self._event.wait_for(lambda: self.failure is not None, timeout=timeout_s)
+            return self.failure
+
     def raise_if_failed(self) -> None:
         if self.failure is not None:
             raise self.failure

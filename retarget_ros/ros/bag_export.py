@@ -18,12 +18,12 @@ def write_motion_bag(motion: MocapMotion, output: str | Path, clip_id: str, stor
     output = Path(output)
     info = clip_info_msg(motion, clip_id, ClipInfo.EVENT_START)
     frames = mocap_frame_msgs(motion, clip_id)
-    with BagWriter(output, storage=storage) as writer:
+    metadata = {"source_file": motion.source, "terms": motion.terms, "clip_id": clip_id,
+                "subject_mass_kg": motion.subject_mass_kg, "subject_height_m": motion.subject_height_m,
+                "frame_rate_hz": motion.rate_hz, "frame_count": motion.frame_count}
+    with BagWriter(output, storage=storage, metadata=metadata) as writer:
         writer.add_topic(CLIP_TOPIC, "retarget_msgs/msg/ClipInfo")
         writer.add_topic(FRAMES_TOPIC, "retarget_msgs/msg/MocapFrame")
-        writer.set_metadata({"source_file": motion.source, "terms": motion.terms, "clip_id": clip_id,
-                             "subject_mass_kg": motion.subject_mass_kg, "subject_height_m": motion.subject_height_m,
-                             "frame_rate_hz": motion.rate_hz, "frame_count": motion.frame_count})
         writer.write(CLIP_TOPIC, 0, serialize_message(info))
         for i, frame in enumerate(frames):
             writer.write(FRAMES_TOPIC, int(round(i / motion.rate_hz * 1e9)), serialize_message(frame))

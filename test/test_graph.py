@@ -1,0 +1,160 @@
+"""Foundation: nodes as separate processes started by the orchestrator exchange custom messages,
+call services across processes, carry the localhost discovery settings, and die together."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import psutil
+import pytest
+from retarget_msgs.msg import ClipInfo, MocapFrame
+from retarget_msgs.srv import MapDynamic
+
+from retarget_ros.graph_spec import graph_nodes
+from retarget_ros.nodes.mocap_player import FRAME_QOS, LATCHED_QOS
+from retarget_ros.orchestrator import Graph, NodeDied
+from ros_helpers import RosProbe
+
+
+@pytest.fixture
+def probe(domain_id):
+    node = RosProbe(domain_id)
+    yield node
+    node.close()
+
+
+def _environ(pid: int) -> dict:
+    raw = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
+    return dict(item.decode().split("=", 1) for item in raw if b"=" in item)
+
+
+def test_player_frames_and_services_cross_processes(synthetic_bag, domain_id, probe):
+    from std_srvs.srv import Trigger
+
+    nodes = graph_nodes(["mocap_player", "dynamic_mapping_service"], source=str(synthetic_bag),
+                        overrides={"mocap_player": {"autostart": False, "rate": 4.0}})
+    frames, _ = probe.collect(MocapFrame, "/mocap/frames", FRAME_QOS)
+    _, ended = probe.collect(ClipInfo, "/mocap/clip", LATCHED_QOS, until=lambda ms: ms[-1].event == ClipInfo.EVENT_END)
+    with Graph(nodes, domain_id=domain_id, echo_logs=False) as graph:
+        graph.wait_ready(timeout=30)
+        # Every child carries the project's network settings, set by the orchestrator itself.
+        for name, pid in graph.pids().items():
+            env = _environ(pid)
+            assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST", name
+            assert env["ROS_DOMAIN_ID"] == str(domain_id), name
+        # Wait until our subscription is matched before starting the data (an event, not a sleep).
+        assert probe.call(Trigger, "/mocap_player/start", Trigger.Request()).success
+        assert ended.wait(30), "clip end not announced"
+        # Custom service across processes: a malformed request gets a clear error, and the server keeps serving.
+        req = MapDynamic.Request()
+        req.motion.rate_hz = 100.0
+        req.motion.joints.joint_names = ["left_knee_joint"]
+        resp = probe.call(MapDynamic, "/map_dynamic", req)
+        assert resp.status == MapDynamic.Response.STATUS_INVALID_REQUEST
+        assert resp.message
+        req.zmp_method = "bogus"
+        resp2 = probe.call(MapDynamic, "/map_dynamic", req)
+        assert resp2.status == MapDynamic.Response.STATUS_INVALID_REQUEST and "zmp_method" in resp2.message
+        assert all(graph.alive().values())
+    assert len(frames) == 120, f"lost frames: got {len(frames)} of 120"
+    assert [f.frame_index for f in frames] == list(range(120))
+    assert list(frames[0].point_names) == ["a", "b", "c"]
+    assert frames[10].points[1].z == pytest.approx(0.5)
+
+
+def test_killed_node_stops_graph_and_is_named(synthetic_bag, domain_id):
+    nodes = graph_nodes(["mocap_player", "dynamic_mapping_service"], source=str(synthetic_bag),
+                        overrides={"mocap_player": {"loop": True}})
+    graph = Graph(nodes, domain_id=domain_id, echo_logs=False)
+    graph.start()
+    try:
+        graph.wait_ready(timeout=30)
+        victim = graph.procs["dynamic_mapping_service"]
+        victim.send_signal(signal.SIGKILL)
+        with pytest.raises(NodeDied) as info:
+            graph.wait(timeout=30)
+        assert info.value.name == "dynamic_mapping_service"
+        assert "SIGKILL" in str(info.value)
+    finally:
+        codes = graph.stop()
+    assert codes["mocap_player"] == 0, "the survivor should stop cleanly on SIGINT"
+    assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE for p in graph.pids().values())
+
+
+def test_cli_graph_reports_dead_node_and_leaves_no_orphans(synthetic_bag, domain_id, ros_env):
+    cmd = [sys.executable, "-m", "retarget_ros.cli", "graph", "--nodes", "mocap_player,dynamic_mapping_service",
+           "--source", str(synthetic_bag), "--domain-id", str(domain_id), "--until", "forever"]
+    proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ready = threading.Event()
+    out_lines: list[str] = []
+
+    def read_stdout():
+        for line in proc.stdout:
+            out_lines.append(line)
+            if "all nodes discoverable" in line:
+                ready.set()
+
+    reader = threading.Thread(target=read_stdout, daemon=True)
+    reader.start()
+    try:
+        assert ready.wait(60), "graph never became ready:\n" + "".join(out_lines)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        by_name = {}
+        for child in children:
+            cmdline = " ".join(child.cmdline())
+            for node in ("mocap_player", "dynamic_mapping_service"):
+                if f"retarget_ros.nodes.{node}" in cmdline:
+                    by_name[node] = child
+        assert set(by_name) == {"mocap_player", "dynamic_mapping_service"}
+        # Log lines carry the node's name.
+        by_name["mocap_player"].kill()
+        err = proc.stderr.read()
+        code = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(5)
+    assert code == 3
+    assert "mocap_player" in err and "SIGKILL" in err
+    assert any(line.startswith("[mocap_player]") for line in out_lines)
+    for child in children:
+        assert not child.is_running() or child.status() == psutil.STATUS_ZOMBIE, f"orphan left: {child.pid}"
+
+
+def test_orchestrator_killed_hard_takes_children_with_it(synthetic_bag, domain_id, ros_env):
+    cmd = [sys.executable, "-m", "retarget_ros.cli", "graph", "--nodes", "mocap_player,dynamic_mapping_service",
+           "--source", str(synthetic_bag), "--domain-id", str(domain_id), "--until", "forever"]
+    proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        for line in proc.stdout:
+            if "all nodes discoverable" in line:
+                break
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert len(children) >= 2
+        proc.send_signal(signal.SIGKILL)  # no chance to clean up: PDEATHSIG must do it
+        proc.wait(10)
+        gone, alive = psutil.wait_procs(children, timeout=15)
+        assert not alive, f"orphans: {[c.pid for c in alive]}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_sigterm_stops_graph_cleanly(synthetic_bag, domain_id, ros_env):
+    cmd = [sys.executable, "-m", "retarget_ros.cli", "graph", "--nodes", "mocap_player,dynamic_mapping_service",
+           "--source", str(synthetic_bag), "--domain-id", str(domain_id), "--until", "forever"]
+    proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if "all nodes discoverable" in line:
+            break
+    proc.send_signal(signal.SIGTERM)
+    rest = proc.stdout.read()
+    assert proc.wait(30) == 130
+    assert "stopped: mocap_player (exit status 0), dynamic_mapping_service (exit status 0)" in rest, rest
