@@ -28,3 +28,19 @@ def write_motion_bag(motion: MocapMotion, output: str | Path, clip_id: str, stor
         for i, frame in enumerate(frames):
             writer.write(FRAMES_TOPIC, int(round(i / motion.rate_hz * 1e9)), serialize_message(frame))
     return output
+
+
+def write_robot_motion_bag(motion, output: str | Path, topic: str = "/stable_motion", storage: str = "mcap") -> Path:
+    """One retarget_msgs/RobotMotion message in a bag: the stable motion in the graph's own format."""
+    from ..bagio import BagWriter
+    from .messages import robot_motion_msg
+
+    output = Path(output)
+    if output.exists():
+        import shutil
+
+        shutil.rmtree(output)
+    with BagWriter(output, storage=storage, metadata={"robot": motion.robot, "clip_id": motion.clip}) as writer:
+        writer.add_topic(topic, "retarget_msgs/msg/RobotMotion")
+        writer.write(topic, 0, serialize_message(robot_motion_msg(motion)))
+    return output

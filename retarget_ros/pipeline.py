@@ -1,0 +1,193 @@
+"""The whole conversion as a library call (no ROS graph): mocap file -> human ZMP -> kinematic
+mapping -> dynamic mapping (proposed and the Nakaoka baseline) -> performance in MuJoCo under the
+balance controllers -> metrics. ``retarget-ros convert`` and the tests use it; the node graph
+runs the same stages, one per process.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .motion import MocapMotion
+from .robot_model import RobotModel
+from .zmp_trajectory import ZmpTrajectory
+
+
+@dataclass
+class PipelineOptions:
+    human_params: str | None = None  # fitted human-model YAML; None: anthropometric defaults
+    rate_hz: float | None = 100.0  # robot motion rate (the mocap is resampled to it)
+    zmp_method: str = "projection"
+    compare_nakaoka: bool = True
+    perform: bool = True
+    control_rate_hz: float = 200.0
+    controllers: dict = field(default_factory=lambda: {"pelvis_zmp": True, "orientation": True, "foot_impedance": True})
+    start_s: float | None = None
+    end_s: float | None = None
+
+
+@dataclass
+class ClipResult:
+    clip: str
+    robot: str
+    metrics: dict
+    motion: MocapMotion
+    landmarks: object
+    human_zmp: ZmpTrajectory
+    kinematic: object
+    dynamic: object
+    nakaoka: object | None
+    performance: object | None
+
+
+def load_clip_motion(source, start_s=None, end_s=None) -> MocapMotion:
+    from .importers import load_motion
+
+    motion = source if isinstance(source, MocapMotion) else load_motion(source)
+    if start_s is not None or end_s is not None:
+        a = int(round((start_s or 0.0) * motion.rate_hz))
+        b = motion.frame_count if end_s is None else int(round(end_s * motion.rate_hz))
+        if not 0 <= a < b <= motion.frame_count:
+            raise InputError(f"trim {start_s}-{end_s} s is outside the clip (0-{motion.duration_s:.2f} s)", motion.source)
+        motion = motion.slice(a, b)
+    return motion
+
+
+def estimate_human_zmp(landmarks, motion: MocapMotion, human_params: str | None = None) -> ZmpTrajectory:
+    """Human ZMP from the simplified human model (paper Sec. II), without force plates."""
+    from . import human_model
+
+    return human_model.estimate_zmp(landmarks, motion, human_params)
+
+
+def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOptions | None = None,
+                 progress=None) -> ClipResult:
+    from .dynamic_mapping import DynamicOptions, map_dynamic
+    from .human_skeleton import HumanLandmarks
+    from .kinematic_mapping import KinematicOptions, map_kinematic
+
+    o = options or PipelineOptions()
+    say = progress or (lambda _msg: None)
+    robot_model = robot if isinstance(robot, RobotModel) else RobotModel.load(robot)
+    timings: dict[str, float] = {}
+
+    t = time.perf_counter()
+    motion = load_clip_motion(source, o.start_s, o.end_s)
+    clip = Path(motion.source).stem if motion.source else "clip"
+    timings["import"] = time.perf_counter() - t
+    say(f"{clip}: {motion.frame_count} frames at {motion.rate_hz:g} Hz")
+
+    t = time.perf_counter()
+    landmarks = HumanLandmarks.from_motion(motion)
+    human_zmp = estimate_human_zmp(landmarks, motion, o.human_params)
+    timings["human_zmp"] = time.perf_counter() - t
+    say(f"{clip}: human ZMP from the simplified human model ({timings['human_zmp']:.2f} s)")
+
+    t = time.perf_counter()
+    kin = map_kinematic(landmarks, robot_model, human_zmp, KinematicOptions(rate_hz=o.rate_hz, clip=clip))
+    kin.motion.clip = clip
+    timings["kinematic_mapping"] = time.perf_counter() - t
+    say(f"{clip}: kinematic mapping: {kin.report.summary()}")
+
+    t = time.perf_counter()
+    dyn = map_dynamic(kin.motion, robot_model, DynamicOptions(zmp_method=o.zmp_method))
+    timings["dynamic_mapping"] = time.perf_counter() - t
+    say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")
+
+    nak = None
+    if o.compare_nakaoka:
+        t = time.perf_counter()
+        nak = map_dynamic(kin.motion, robot_model, DynamicOptions(zmp_method="nakaoka"))
+        timings["dynamic_mapping_nakaoka"] = time.perf_counter() - t
+        say(f"{clip}: dynamic mapping (Nakaoka baseline): {nak.summary()}")
+
+    perf = None
+    if o.perform:
+        from .perform import perform
+
+        t = time.perf_counter()
+        perf = perform(dyn.motion, robot_model, enabled=o.controllers, control_rate_hz=o.control_rate_hz)
+        timings["performance"] = time.perf_counter() - t
+        say(f"{clip}: performance in MuJoCo: {perf.summary()}")
+
+    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings)
+    return ClipResult(clip, robot_model.name, metrics, motion, landmarks, human_zmp, kin, dyn, nak, perf)
+
+
+def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict) -> dict:
+    """The metrics.json of a clip (the one definition; the graph's report uses it too)."""
+    m = dyn.motion
+    rep = kin.report
+    out = {
+        "clip": clip,
+        "robot": robot,
+        "frames": int(m.frame_count),
+        "rate_hz": float(m.rate_hz),
+        "duration_s": float(m.duration_s),
+        "fell": bool(perf.fell) if perf is not None else None,
+        "fall_reason": (perf.fall_reason if perf is not None and perf.fell else ""),
+        "zmp_in_support_fraction": float(perf.zmp_inside_fraction) if perf is not None else None,
+        "zmp_min_margin_m": float(dyn.zmp_min_margin_m),
+        "planned_zmp_in_support_fraction": float(dyn.zmp_in_support_fraction),
+        "planned_zmp_rms_to_desired_m": float(dyn.zmp_rms_error_m),
+        "zmp_rms_error_m": float(perf.zmp_rms) if perf is not None else None,
+        "measured_zmp_min_margin_m": float(perf.min_margin) if perf is not None else None,
+        "joint_tracking_rms_rad": float(perf.joint_rms) if perf is not None else None,
+        "pelvis_rms_to_scaled_actor_m": float(dyn.pelvis_rms_to_scaled_actor_m),
+        "pelvis_rms_to_scaled_actor_nakaoka_m": float(nak.pelvis_rms_to_scaled_actor_m) if nak is not None else None,
+        "dynamic_mapping_iterations": int(dyn.iterations),
+        "dynamic_mapping_converged": bool(dyn.converged),
+        "joint_limit_violations": int(rep.position_limit_violations),
+        "joint_velocity_violations": int(rep.velocity_limit_violations),
+        "stance_foot_slide_max_m": float(rep.stance_slide_max_m),
+        "stance_foot_height_max_m": float(rep.stance_height_max_m),
+        "hand_error_mean_mm": float(rep.hand_error_mean_mm),
+        "hand_error_p95_mm": float(rep.hand_error_p95_mm),
+        "timings_s": {k: float(v) for k, v in timings.items()},
+    }
+    return out
+
+
+def write_clip_outputs(result: ClipResult, out_dir: str | Path) -> Path:
+    """DIR/<clip>/: stable_motion.npz (open format), stable_motion.csv, stable_motion.mcap, metrics.json, plots."""
+    d = Path(out_dir) / result.clip
+    d.mkdir(parents=True, exist_ok=True)
+    motion = result.dynamic.motion
+    motion.save_npz(d / "stable_motion.npz")
+    write_motion_csv(motion, d / "stable_motion.csv")
+    try:
+        from .ros.bag_export import write_robot_motion_bag
+
+        write_robot_motion_bag(motion, d / "stable_motion_bag")
+    except ImportError:  # ROS message libraries missing: the npz and csv still carry everything
+        pass
+    (d / "metrics.json").write_text(json.dumps(result.metrics, indent=2, default=_json_default))
+    try:
+        from .report import clip_plots
+
+        clip_plots(result, d)
+    except ImportError:
+        pass
+    return d
+
+
+def write_motion_csv(motion, path: Path) -> None:
+    header = ["time_s", "pelvis_x", "pelvis_y", "pelvis_z", "pelvis_qx", "pelvis_qy", "pelvis_qz", "pelvis_qw",
+              "support", "zmp_x", "zmp_y"] + list(motion.joint_names)
+    cols = [motion.times[:, None], motion.pelvis_position, motion.pelvis_quat, motion.support[:, None].astype(float),
+            motion.zmp_desired.xy, motion.q_joints]
+    np.savetxt(path, np.hstack(cols), delimiter=",", header=",".join(header), comments="", fmt="%.6g")
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(type(value))
