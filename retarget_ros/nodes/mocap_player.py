@@ -10,7 +10,6 @@ import threading
 import time
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from retarget_msgs.msg import ClipInfo, MocapFrame
 from std_srvs.srv import Trigger
@@ -18,10 +17,11 @@ from std_srvs.srv import Trigger
 from ..ros.clip_source import CLIP_TOPIC, FRAMES_TOPIC, load_clip
 from ..ros.messages import time_msg
 from ..ros.node_runner import run_node
+from ..ros.qos import LATCHED, STREAM
 
 # Reliable with a deep queue: a subscriber that falls behind for a second still gets every frame.
-FRAME_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-LATCHED_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+FRAME_QOS = STREAM
+LATCHED_QOS = LATCHED
 
 
 class MocapPlayer(Node):

@@ -1,0 +1,156 @@
+"""Human-ZMP estimator node (paper Sec. II): the simplified human model's ZMP without force plates.
+
+Subscribes /mocap/frames and /mocap/clip; publishes /human/zmp and /human/com
+(geometry_msgs/PointStamped, stamped with the frame they belong to: the differentiation window
+delays them by a few frames), /human/force_plate_zmp when the clip has plates, and the actor as
+/visualization/human (MarkerArray).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from retarget_msgs.msg import ClipInfo, MocapFrame
+from visualization_msgs.msg import MarkerArray
+
+from ..errors import RetargetError
+from ..human_model import HumanModelParams, StreamingZmpEstimator
+from ..human_skeleton import HumanLandmarks
+from ..motion import MocapMotion
+from ..ros.messages import points_array, time_msg, to_seconds
+from ..ros.metrics_topic import metrics_message, metrics_publisher
+from ..ros.node_runner import run_node
+from ..ros.qos import LATCHED, PREVIEW, STREAM
+from ..ros.skeleton_markers import stick_figure
+
+
+class HumanZmpEstimator(Node):
+    def __init__(self) -> None:
+        super().__init__("human_zmp_estimator")
+        self.declare_parameter("human_params", "")
+        self.declare_parameter("filter_cutoff_hz", 6.0)
+        self.declare_parameter("batch_period_s", 0.03)
+        self.declare_parameter("visualization_rate_hz", 30.0)
+        self.params_file = self.get_parameter("human_params").value or None
+        self.fitted = None
+        if self.params_file:
+            from ..human_fit import load_human_params
+
+            self.fitted = load_human_params(self.params_file)
+        self.zmp_pub = self.create_publisher(PointStamped, "/human/zmp", STREAM)
+        self.com_pub = self.create_publisher(PointStamped, "/human/com", STREAM)
+        self.plate_pub = self.create_publisher(PointStamped, "/human/force_plate_zmp", STREAM)
+        self.viz_pub = self.create_publisher(MarkerArray, "/visualization/human", PREVIEW)
+        self.metrics_pub = metrics_publisher(self)
+        self.create_subscription(ClipInfo, "/mocap/clip", self._on_clip, LATCHED)
+        self.create_subscription(MocapFrame, "/mocap/frames", self._on_frame, STREAM)
+        self.pending: deque[MocapFrame] = deque()
+        self.lock = threading.Lock()
+        self.info: ClipInfo | None = None
+        self.estimator: StreamingZmpEstimator | None = None
+        self._reset_stats()
+        # Wall-clock timer: it must keep draining after the replay clock stops at the clip's end.
+        self.create_timer(float(self.get_parameter("batch_period_s").value), self._drain,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._last_viz = 0.0
+        self.get_logger().info("human model: " + (f"fitted ({self.params_file})" if self.fitted else "anthropometric defaults"))
+
+    def _reset_stats(self) -> None:
+        self.frames_in = 0
+        self.zmp_out = 0
+        self.busy_s = 0.0
+
+    def _on_clip(self, info: ClipInfo) -> None:
+        if info.event == ClipInfo.EVENT_START:
+            self._drain()
+            with self.lock:
+                self.info = info
+                self.estimator = None
+                self.pending.clear()
+                self._reset_stats()
+        elif info.event == ClipInfo.EVENT_END and self.info is not None and info.clip_id == self.info.clip_id:
+            self._drain()
+            self.metrics_pub.publish(metrics_message("human_zmp", info.clip_id, {
+                "frames_in": self.frames_in, "zmp_out": self.zmp_out,
+                "latency_frames": self.estimator.latency_frames if self.estimator else None,
+                "cpu_s_per_frame": self.busy_s / max(self.frames_in, 1)}))
+
+    def _on_frame(self, msg: MocapFrame) -> None:
+        with self.lock:
+            if self.info is None or msg.clip_id != self.info.clip_id:
+                return
+            self.pending.append(msg)
+            self.frames_in += 1
+        if msg.plates and np.isfinite(msg.net_center_of_pressure.x):
+            self.plate_pub.publish(PointStamped(header=msg.header, point=msg.net_center_of_pressure))
+
+    def _drain(self) -> None:
+        with self.lock:
+            batch = list(self.pending)
+            self.pending.clear()
+            info = self.info
+        if not batch or info is None:
+            return
+        t0 = time.perf_counter()
+        names = list(batch[0].point_names)
+        positions = np.stack([points_array(m.points) for m in batch])
+        motion = MocapMotion(names, positions, info.frame_rate_hz, batch[0].kind, info.source_file, info.terms,
+                             _finite_or_none(info.subject_mass_kg), _finite_or_none(info.subject_height_m))
+        try:
+            landmarks = HumanLandmarks.from_motion(motion)
+        except RetargetError as exc:
+            self.get_logger().error(f"clip '{info.clip_id}': {exc}", throttle_duration_sec=5.0)
+            return
+        if self.estimator is None:
+            params = (self.fitted.rescaled(landmarks.height_m, landmarks.mass_kg) if self.fitted is not None
+                      else HumanModelParams.default(landmarks.height_m, landmarks.mass_kg))
+            self.estimator = StreamingZmpEstimator(params, landmarks.mass_kg, rate_hz=info.frame_rate_hz,
+                                                   cutoff_hz=float(self.get_parameter("filter_cutoff_hz").value),
+                                                   ground_z=landmarks.ground_z, height_m=landmarks.height_m)
+        for i, msg in enumerate(batch):
+            zmp, com = self.estimator.push(landmarks.frame(i), to_seconds(msg.header.stamp))
+            if zmp is None:
+                continue
+            # The output belongs to an earlier frame (the differentiation window's centre).
+            stamp = time_msg(self.estimator.output_time)
+            self.zmp_pub.publish(_point(stamp, (zmp[0], zmp[1], landmarks.ground_z)))
+            if com is not None:
+                self.com_pub.publish(_point(stamp, com))
+            self.zmp_out += 1
+        self.busy_s += time.perf_counter() - t0
+        self._visualize(batch[-1], positions[-1], info)
+
+    def _visualize(self, msg: MocapFrame, points: np.ndarray, info: ClipInfo) -> None:
+        rate = float(self.get_parameter("visualization_rate_hz").value)
+        now = time.monotonic()
+        if rate <= 0 or now - self._last_viz < 1.0 / rate:
+            return
+        self._last_viz = now
+        bones = list(zip(info.bone_parent, info.bone_child))
+        self.viz_pub.publish(stick_figure(points, bones, msg.header.stamp, "human"))
+
+
+def _point(stamp, xyz) -> PointStamped:
+    msg = PointStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = "world"
+    msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
+    return msg
+
+
+def _finite_or_none(v: float):
+    return float(v) if np.isfinite(v) else None
+
+
+def main(args=None) -> int:
+    return run_node(HumanZmpEstimator, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,197 @@
+"""Kinematic mapper node (paper Sec. III).
+
+Subscribes /mocap/clip, /mocap/frames and /human/zmp; publishes a live preview on
+/robot/preview_joint_states; at the end of a clip maps the whole clip, publishes
+/kinematic_motion, calls the dynamic-mapping service and publishes /stable_motion.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from retarget_msgs.msg import ClipInfo, MocapFrame, RobotMotion as RobotMotionMsg
+from retarget_msgs.srv import MapDynamic
+from sensor_msgs.msg import JointState
+
+from ..errors import RetargetError
+from ..human_skeleton import HumanLandmarks
+from ..kinematic_mapping import KinematicOptions, map_kinematic
+from ..pipeline import estimate_human_zmp
+from ..robot_model import RobotModel
+from ..ros.dynamic_mapping_client import DynamicMappingClient, ServiceTimeout, ServiceUnavailable
+from ..ros.messages import MocapFrameBuffer, robot_motion_msg
+from ..ros.metrics_topic import metrics_message, metrics_publisher
+from ..ros.node_runner import run_node
+from ..ros.qos import LATCHED, PREVIEW, STREAM
+from ..zmp_trajectory import ZmpTrajectory
+
+
+class KinematicMapper(Node):
+    def __init__(self) -> None:
+        super().__init__("kinematic_mapper")
+        self.declare_parameter("robot", "g1")
+        self.declare_parameter("rate_hz", 100.0)
+        self.declare_parameter("preview_rate_hz", 5.0)
+        self.declare_parameter("preview_window_s", 0.6)
+        self.declare_parameter("call_dynamic_mapping", True)
+        self.declare_parameter("zmp_method", "projection")
+        self.declare_parameter("service_timeout_s", 120.0)
+        self.declare_parameter("human_params", "")
+        self.robot = RobotModel.load(self.get_parameter("robot").value)
+        self.buffer = MocapFrameBuffer()
+        self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
+        self.lock = threading.Lock()
+        data = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(ClipInfo, "/mocap/clip", self._on_clip, LATCHED, callback_group=data)
+        self.create_subscription(MocapFrame, "/mocap/frames", self._on_frame, STREAM, callback_group=data)
+        self.create_subscription(PointStamped, "/human/zmp", self._on_zmp, STREAM, callback_group=data)
+        self.preview_pub = self.create_publisher(JointState, "/robot/preview_joint_states", PREVIEW)
+        self.kin_pub = self.create_publisher(RobotMotionMsg, "/kinematic_motion", LATCHED)
+        self.stable_pub = self.create_publisher(RobotMotionMsg, "/stable_motion", LATCHED)
+        self.metrics_pub = metrics_publisher(self)
+        self.client = DynamicMappingClient(self, callback_group=ReentrantCallbackGroup())
+        self._last_preview = 0.0
+        self._mapped_clips: set[str] = set()
+        self.get_logger().info(f"mapping onto '{self.robot.name}' ({len(self.robot.joint_names)} joints)")
+
+    # --- inputs ----------------------------------------------------------------------------
+    def _on_clip(self, info: ClipInfo) -> None:
+        if info.event == ClipInfo.EVENT_START:
+            with self.lock:
+                self.buffer.reset(info)
+                self.zmp_by_stamp.clear()
+            self.get_logger().info(f"clip '{info.clip_id}' started: {info.frame_count} frames at {info.frame_rate_hz:g} Hz")
+        elif info.event == ClipInfo.EVENT_END and info.clip_id not in self._mapped_clips:
+            self._mapped_clips.add(info.clip_id)
+            with self.lock:
+                buffer, self.buffer = self.buffer, MocapFrameBuffer()
+                zmp = dict(self.zmp_by_stamp)
+            # The whole-clip work runs beside the executor so topics keep flowing meanwhile.
+            threading.Thread(target=self._map_clip, args=(info, buffer, zmp), daemon=True).start()
+
+    def _on_frame(self, msg: MocapFrame) -> None:
+        with self.lock:
+            if self.buffer.info is None or msg.clip_id != self.buffer.info.clip_id:
+                return  # a frame of a clip whose start we did not see
+            try:
+                self.buffer.add(msg)
+            except ValueError as exc:
+                self.get_logger().error(str(exc))
+                return
+        rate = float(self.get_parameter("preview_rate_hz").value)
+        now = time.monotonic()
+        if rate > 0 and now - self._last_preview >= 1.0 / rate:
+            self._last_preview = now
+            self._preview(msg)
+
+    def _on_zmp(self, msg: PointStamped) -> None:
+        self.zmp_by_stamp[_ns(msg.header.stamp)] = (msg.point.x, msg.point.y)
+
+    # --- live preview ------------------------------------------------------------------------
+    def _preview(self, last: MocapFrame) -> None:
+        with self.lock:
+            window = int(float(self.get_parameter("preview_window_s").value) * (self.buffer.info.frame_rate_hz or 100))
+            if len(self.buffer) < max(window, 10):
+                return
+            part = MocapFrameBuffer()
+            part.reset(self.buffer.info)
+            part.point_names, part.kind = self.buffer.point_names, self.buffer.kind
+            part.frames, part.stamps = self.buffer.frames[-window:], self.buffer.stamps[-window:]
+            part.cops = self.buffer.cops[-window:]
+        try:
+            motion = part.motion()
+            landmarks = HumanLandmarks.from_motion(motion)
+            zmp = np.column_stack([landmarks.point("pelvis")[:, :2]])  # preview only: pelvis projection as ZMP
+            result = map_kinematic(landmarks, self.robot, ZmpTrajectory(zmp, motion.rate_hz, "preview"),
+                                   KinematicOptions(verify=False))
+        except (RetargetError, ValueError) as exc:
+            self.get_logger().debug(f"preview skipped: {exc}")
+            return
+        js = JointState(name=list(self.robot.joint_names), position=result.motion.q_joints[-1].tolist())
+        js.header.stamp = last.header.stamp
+        self.preview_pub.publish(js)
+
+    # --- whole clip ----------------------------------------------------------------------------
+    def _map_clip(self, info: ClipInfo, buffer: MocapFrameBuffer, zmp_by_stamp: dict) -> None:
+        log = self.get_logger()
+        clip = info.clip_id
+        if len(buffer) == 0:
+            log.error(f"clip '{clip}' ended with no frames received")
+            return
+        if len(buffer) != info.frame_count:
+            log.warning(f"clip '{clip}': received {len(buffer)} of {info.frame_count} frames")
+        t0 = time.perf_counter()
+        try:
+            motion = buffer.motion()
+            landmarks = HumanLandmarks.from_motion(motion)
+            human_zmp = self._human_zmp(buffer, zmp_by_stamp, landmarks, motion)
+            t1 = time.perf_counter()
+            kin = map_kinematic(landmarks, self.robot, human_zmp,
+                                KinematicOptions(rate_hz=float(self.get_parameter("rate_hz").value) or None, clip=clip))
+        except RetargetError as exc:
+            log.error(f"clip '{clip}' cannot be mapped: {exc}")
+            self.metrics_pub.publish(metrics_message("kinematic_mapping", clip, {"error": str(exc)}))
+            return
+        kin.motion.clip = clip
+        t2 = time.perf_counter()
+        log.info(f"clip '{clip}' kinematically mapped: {kin.report.summary()}")
+        self.kin_pub.publish(robot_motion_msg(kin.motion))
+        report = kin.report.as_dict()
+        report["timing_s"] = {"landmarks_and_zmp": t1 - t0, "kinematic_mapping": t2 - t1}
+        self.metrics_pub.publish(metrics_message("kinematic_mapping", clip, report))
+        if not self.get_parameter("call_dynamic_mapping").value:
+            return
+        method = str(self.get_parameter("zmp_method").value)
+        try:
+            t3 = time.perf_counter()
+            resp = self.client.call(kin.motion, zmp_method=method, timeout_s=float(self.get_parameter("service_timeout_s").value))
+        except (ServiceUnavailable, ServiceTimeout) as exc:
+            log.error(f"clip '{clip}': dynamic mapping failed: {exc}")
+            self.metrics_pub.publish(metrics_message("dynamic_mapping", clip, {"error": str(exc)}))
+            return
+        fields = {k: getattr(resp, k) for k in ("status", "message", "iterations", "zmp_min_margin_m",
+                                                 "zmp_in_support_fraction", "zmp_rms_error_m",
+                                                 "pelvis_rms_to_scaled_actor_m", "solve_time_s")}
+        fields["pelvis_change_m"] = list(resp.pelvis_change_m)
+        fields["round_trip_s"] = time.perf_counter() - t3
+        self.metrics_pub.publish(metrics_message("dynamic_mapping", clip, fields))
+        if resp.status not in (MapDynamic.Response.STATUS_OK, MapDynamic.Response.STATUS_NOT_CONVERGED):
+            log.error(f"clip '{clip}': dynamic mapping refused: {resp.message}")
+            return
+        log.info(f"clip '{clip}' dynamically mapped: {resp.message}")
+        self.stable_pub.publish(resp.motion)
+
+    def _human_zmp(self, buffer, zmp_by_stamp, landmarks, motion) -> ZmpTrajectory:
+        """The estimator's /human/zmp aligned to the frames; computed here if the topic was silent."""
+        xy = np.array([zmp_by_stamp.get(_ns_s(s), (np.nan, np.nan)) for s in buffer.stamps], float)
+        have = np.isfinite(xy[:, 0])
+        if have.mean() < 0.5:
+            self.get_logger().warning(f"/human/zmp covered {100 * have.mean():.0f}% of the frames; "
+                                      "estimating the human ZMP here from the simplified human model")
+            return estimate_human_zmp(landmarks, motion, self.get_parameter("human_params").value or None)
+        idx = np.arange(len(xy))
+        for k in range(2):
+            xy[:, k] = np.interp(idx, idx[have], xy[have, k])
+        return ZmpTrajectory(xy, motion.rate_hz, "human-model")
+
+
+# Frames and ZMP samples are matched on their stamps, keyed in microseconds (float seconds lose ns).
+def _ns(stamp) -> int:
+    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / 1000))
+
+
+def _ns_s(seconds: float) -> int:
+    return int(round(seconds * 1e6))
+
+
+def main(args=None) -> int:
+    return run_node(KinematicMapper, args, executor_threads=3)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
