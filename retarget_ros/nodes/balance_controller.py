@@ -1,0 +1,190 @@
+"""Balance-controller node (paper Sec. V): performs /stable_motion on the robot bridge.
+
+Each tick it gathers the bridge's messages of one stamp (joint states, IMU, both foot wrenches,
+ZMP, status), runs the pelvis-ZMP controller (Eq. 13), the IMU pelvis roll/pitch PI (Eq. 14) and
+the foot-landing impedance control, and answers with /robot/joint_commands of the same stamp
+(lockstep). Publishes /balance/debug every tick and /performance/clip at start and end.
+Gains come from a YAML (``gains``); each controller can be switched off by a parameter.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from retarget_msgs.msg import BalanceDebug, ClipInfo, RobotMotion as RobotMotionMsg, SimStatus
+from sensor_msgs.msg import Imu, JointState
+
+from ..balance.controller import BalanceController, load_gains
+from ..config import resolve_named
+from ..robot_model import RobotModel
+from ..ros import robot_io
+from ..ros.messages import robot_motion_from_msg, time_msg
+from ..ros.metrics_topic import metrics_message, metrics_publisher
+from ..ros.node_runner import run_node
+from ..ros.qos import CONTROL, LATCHED
+from ..support_polygon import signed_margin
+
+
+class BalanceControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("balance_controller")
+        self.declare_parameter("robot", "g1")
+        self.declare_parameter("gains", "default")
+        self.declare_parameter("control_rate_hz", 200.0)
+        self.declare_parameter("settle_before_s", 0.5)
+        self.declare_parameter("settle_after_s", 0.5)
+        for name in ("pelvis_zmp", "orientation", "foot_impedance"):
+            self.declare_parameter(f"{name}_enabled", True)
+        self.robot = RobotModel.load(self.get_parameter("robot").value)
+        self.gains = load_gains(resolve_named("controllers", self.get_parameter("gains").value))
+        self.rate = float(self.get_parameter("control_rate_hz").value)
+        self.enabled = {n: bool(self.get_parameter(f"{n}_enabled").value) for n in ("pelvis_zmp", "orientation", "foot_impedance")}
+        self.cmd_pub = self.create_publisher(JointState, robot_io.COMMANDS, CONTROL)
+        self.debug_pub = self.create_publisher(BalanceDebug, "/balance/debug", CONTROL)
+        self.perf_pub = self.create_publisher(ClipInfo, "/performance/clip", LATCHED)
+        self.metrics_pub = metrics_publisher(self)
+        parts = {"joints": (JointState, robot_io.JOINT_STATES), "imu": (Imu, robot_io.IMU),
+                 "left": (WrenchStamped, robot_io.WRENCH["left"]), "right": (WrenchStamped, robot_io.WRENCH["right"]),
+                 "zmp": (PointStamped, robot_io.ZMP), "status": (SimStatus, robot_io.STATUS)}
+        for key, (msg_type, topic) in parts.items():
+            self.create_subscription(msg_type, topic, lambda m, k=key: self._on_part(k, m), CONTROL)
+        self.create_subscription(Odometry, robot_io.ODOM, self._on_odom, CONTROL)
+        self.create_subscription(RobotMotionMsg, "/stable_motion", self._on_motion, LATCHED)
+        self.lock = threading.Lock()
+        self.pending: dict[int, dict] = {}
+        self.odom: Odometry | None = None
+        self.controller: BalanceController | None = None
+        self.motion = None
+        self.answered: dict[int, JointState] = {}
+        self.get_logger().info(f"controllers: {', '.join(k for k, v in self.enabled.items() if v) or 'all off (open loop)'}")
+
+    # --- a new motion to perform -----------------------------------------------------------------
+    def _on_motion(self, msg: RobotMotionMsg) -> None:
+        try:
+            motion = robot_motion_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"/stable_motion rejected: {exc}")
+            return
+        with self.lock:
+            self.motion = motion
+            self.controller = BalanceController(self.robot, motion, self.gains, self.enabled)
+            self.n_before = int(round(float(self.get_parameter("settle_before_s").value) * self.rate))
+            self.n_total = self.n_before + int(round(motion.duration_s * self.rate)) + \
+                int(round(float(self.get_parameter("settle_after_s").value) * self.rate))
+            self.pending.clear()
+            self.answered.clear()
+            self.log = {"zmp_m": [], "zmp_d": [], "margin": [], "q_err": [], "fell": False, "reason": ""}
+            self.finished = False
+            self.start_tick = None
+        info = ClipInfo(event=ClipInfo.EVENT_START, clip_id=motion.clip, frame_rate_hz=motion.rate_hz,
+                        frame_count=motion.frame_count)
+        self.perf_pub.publish(info)
+        self.get_logger().info(f"performing '{motion.clip}': {motion.frame_count} frames, {self.n_total} ticks")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.odom = msg
+
+    # --- one tick ------------------------------------------------------------------------------------
+    def _on_part(self, key: str, msg) -> None:
+        stamp = robot_io.stamp_key(msg.header.stamp)
+        with self.lock:
+            if self.controller is None or self.finished:
+                return
+            if stamp in self.answered:  # the bridge re-sent a tick: answer again, same command
+                if key == "joints":
+                    self.cmd_pub.publish(self.answered[stamp])
+                return
+            parts = self.pending.setdefault(stamp, {})
+            parts[key] = msg
+            if len(parts) < len(robot_io.TICK_PARTS):
+                return
+            del self.pending[stamp]
+            for old in [s for s in self.pending if s < stamp]:
+                del self.pending[old]  # incomplete older ticks can no longer be answered
+            self._tick(stamp, parts)
+
+    def _tick(self, stamp: int, parts: dict) -> None:
+        status = parts["status"]
+        if self.start_tick is None:
+            self.start_tick = status.tick
+        k = status.tick - self.start_tick
+        meas = robot_io.decode_state(parts, self.robot, self.odom)
+        if meas.fallen or k >= self.n_total:
+            self._finish(meas)
+            return
+        t_clip = (k - self.n_before) / self.rate
+        q_cmd, dbg = self.controller.update(t_clip, meas, 1.0 / self.rate)
+        cmd = robot_io.encode_command(q_cmd, dbg.get("joint_velocity_cmd"), self.robot.joint_names, parts["joints"].header.stamp)
+        self.cmd_pub.publish(cmd)
+        self.answered = {stamp: cmd}
+        self._record(k, t_clip, meas, dbg, parts["joints"].header.stamp)
+
+    def _record(self, k, t_clip, meas, dbg, stamp) -> None:
+        m = self.motion
+        frame = int(np.clip(round(t_clip * m.rate_hz), 0, m.frame_count - 1))
+        support = (1 if meas.contact["left"] else 0) | (2 if meas.contact["right"] else 0)
+        margin = float(signed_margin(meas.zmp[None], m.left_foot_position[frame][None], m.left_foot_quat[frame][None],
+                                     m.right_foot_position[frame][None], m.right_foot_quat[frame][None],
+                                     np.array([support]), self.robot.foot_length, self.robot.foot_width)[0])
+        if 0 <= t_clip <= m.duration_s:
+            self.log["zmp_m"].append(meas.zmp.copy())
+            self.log["zmp_d"].append(np.asarray(dbg["zmp_desired"], float))
+            self.log["margin"].append(margin)
+            self.log["q_err"].append(meas.q_joints - self.controller.desired(t_clip).q_joints)
+        d = BalanceDebug(frame_index=frame, zmp_margin=margin, pelvis_zmp_enabled=self.enabled["pelvis_zmp"],
+                         orientation_enabled=self.enabled["orientation"], foot_impedance_enabled=self.enabled["foot_impedance"])
+        d.header.stamp, d.header.frame_id = stamp, "world"
+        d.zmp_desired.x, d.zmp_desired.y = (float(v) for v in dbg["zmp_desired"])
+        d.zmp_measured.x, d.zmp_measured.y = (float(v) for v in meas.zmp)
+        _vec(d.pelvis_desired, dbg["pelvis_desired"])
+        _vec(d.pelvis_measured, dbg["pelvis_measured"])
+        _vec(d.pelvis_error, dbg["pelvis_error"])
+        if "pelvis_zmp" in dbg:
+            _vec(d.pelvis_zmp_term, list(dbg["pelvis_zmp"]["offset"]) + [0.0])
+        if "orientation" in dbg:
+            _vec(d.orientation_term, list(dbg["orientation"]["correction"]) + [0.0])
+        if "foot_impedance" in dbg:
+            off = dbg["foot_impedance"]["offsets"]
+            d.left_foot_impedance_dz, d.right_foot_impedance_dz = float(off["left"][0]), float(off["right"][0])
+        self.debug_pub.publish(d)
+
+    def _finish(self, meas) -> None:
+        self.finished = True
+        log = self.log
+        zm, zd = np.array(log["zmp_m"]).reshape(-1, 2), np.array(log["zmp_d"]).reshape(-1, 2)
+        margin = np.array(log["margin"])
+        ok = np.isfinite(margin) & np.isfinite(zm).all(axis=1)
+        err = np.linalg.norm(zm - zd, axis=1)
+        metrics = {
+            "fell": bool(meas.fallen), "fall_reason": meas.fall_reason,
+            "ticks": int(len(margin)), "control_rate_hz": self.rate,
+            "zmp_in_support_fraction": float(np.mean(margin[ok] >= 0)) if ok.any() else 0.0,
+            "measured_zmp_min_margin_m": float(margin[ok].min()) if ok.any() else float("nan"),
+            "zmp_rms_error_m": float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan"),
+            "joint_tracking_rms_rad": float(np.sqrt(np.nanmean(np.array(log["q_err"]) ** 2))) if log["q_err"] else float("nan"),
+            "controllers": self.enabled,
+        }
+        self.metrics_pub.publish(metrics_message("performance", self.motion.clip, metrics))
+        end = ClipInfo(event=ClipInfo.EVENT_END, clip_id=self.motion.clip, frame_rate_hz=self.motion.rate_hz,
+                       frame_count=self.motion.frame_count)
+        end.header.stamp = time_msg(meas.time)
+        self.perf_pub.publish(end)
+        verdict = f"FELL ({meas.fall_reason})" if meas.fallen else "no fall"
+        self.get_logger().info(f"performance of '{self.motion.clip}' done: {verdict}, ZMP inside support "
+                               f"{100 * metrics['zmp_in_support_fraction']:.1f}%, ZMP RMS {1000 * metrics['zmp_rms_error_m']:.1f} mm")
+
+
+def _vec(v, xyz) -> None:
+    v.x, v.y, v.z = (float(a) for a in xyz)
+
+
+def main(args=None) -> int:
+    return run_node(BalanceControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
