@@ -36,12 +36,7 @@ def cmd_graph(args) -> int:
 
             probe.watch_clip_events("/mocap/clip", lambda m: ended.append(m.clip_id) if m.event == ClipInfo.EVENT_END else None)
             print(probe.call_trigger("/mocap_player/start"), flush=True)
-        done = {"clip-end": lambda: bool(ended), "forever": lambda: False}[args.until]
-
-        def until() -> bool:
-            probe.spin_once(0.05)
-            return done()
-
+        until = {"clip-end": lambda: bool(ended), "forever": lambda: False}[args.until]
         graph.wait(until=until, timeout=args.timeout)
         print("graph finished", flush=True)
         return 0

@@ -61,9 +61,14 @@ def load_clip_motion(source, start_s=None, end_s=None) -> MocapMotion:
 
 def estimate_human_zmp(landmarks, motion: MocapMotion, human_params: str | None = None) -> ZmpTrajectory:
     """Human ZMP from the simplified human model (paper Sec. II), without force plates."""
-    from . import human_model
+    from .human_model import human_zmp
 
-    return human_model.estimate_zmp(landmarks, motion, human_params)
+    params = None
+    if human_params:
+        from .human_fit import load_human_params
+
+        params = load_human_params(human_params)
+    return human_zmp(landmarks, params)
 
 
 def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOptions | None = None,

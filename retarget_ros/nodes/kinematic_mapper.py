@@ -13,6 +13,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from retarget_msgs.msg import ClipInfo, MocapFrame, RobotMotion as RobotMotionMsg
 from retarget_msgs.srv import MapDynamic
@@ -42,6 +43,7 @@ class KinematicMapper(Node):
         self.declare_parameter("zmp_method", "projection")
         self.declare_parameter("service_timeout_s", 120.0)
         self.declare_parameter("human_params", "")
+        self.declare_parameter("end_grace_s", 3.0)
         self.robot = RobotModel.load(self.get_parameter("robot").value)
         self.buffer = MocapFrameBuffer()
         self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
@@ -57,6 +59,13 @@ class KinematicMapper(Node):
         self.client = DynamicMappingClient(self, callback_group=ReentrantCallbackGroup())
         self._last_preview = 0.0
         self._mapped_clips: set[str] = set()
+        self._end_info: ClipInfo | None = None  # END seen, frames still in flight
+        self._last_frame_time = time.monotonic()
+        self._preview_request = None
+        self._preview_wake = threading.Event()
+        threading.Thread(target=self._preview_worker, daemon=True).start()
+        # Steady clock: the replay's /clock stops at the clip's end, this must not.
+        self.create_timer(0.2, self._check_end, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"mapping onto '{self.robot.name}' ({len(self.robot.joint_names)} joints)")
 
     # --- inputs ----------------------------------------------------------------------------
@@ -67,12 +76,27 @@ class KinematicMapper(Node):
                 self.zmp_by_stamp.clear()
             self.get_logger().info(f"clip '{info.clip_id}' started: {info.frame_count} frames at {info.frame_rate_hz:g} Hz")
         elif info.event == ClipInfo.EVENT_END and info.clip_id not in self._mapped_clips:
-            self._mapped_clips.add(info.clip_id)
+            # The END event can overtake frames still queued on the other topic: map once all
+            # frames are in, or when none has come for end_grace_s.
             with self.lock:
-                buffer, self.buffer = self.buffer, MocapFrameBuffer()
-                zmp = dict(self.zmp_by_stamp)
-            # The whole-clip work runs beside the executor so topics keep flowing meanwhile.
-            threading.Thread(target=self._map_clip, args=(info, buffer, zmp), daemon=True).start()
+                self._end_info = info
+            self._check_end()
+
+    def _check_end(self) -> None:
+        with self.lock:
+            info = self._end_info
+            if info is None or self.buffer.info is None or self.buffer.info.clip_id != info.clip_id:
+                return
+            complete = len(self.buffer) >= info.frame_count
+            stalled = time.monotonic() - self._last_frame_time > float(self.get_parameter("end_grace_s").value)
+            if not (complete or stalled):
+                return
+            self._end_info = None
+            self._mapped_clips.add(info.clip_id)
+            buffer, self.buffer = self.buffer, MocapFrameBuffer()
+            zmp = dict(self.zmp_by_stamp)
+        # The whole-clip work runs beside the executor so topics keep flowing meanwhile.
+        threading.Thread(target=self._map_clip, args=(info, buffer, zmp), daemon=True).start()
 
     def _on_frame(self, msg: MocapFrame) -> None:
         with self.lock:
@@ -83,18 +107,36 @@ class KinematicMapper(Node):
             except ValueError as exc:
                 self.get_logger().error(str(exc))
                 return
+            self._last_frame_time = time.monotonic()
+            done = self._end_info is not None and len(self.buffer) >= self._end_info.frame_count
+        if done:
+            self._check_end()
+            return
         rate = float(self.get_parameter("preview_rate_hz").value)
         now = time.monotonic()
         if rate > 0 and now - self._last_preview >= 1.0 / rate:
             self._last_preview = now
-            self._preview(msg)
+            self._preview_request = msg
+            self._preview_wake.set()
 
     def _on_zmp(self, msg: PointStamped) -> None:
         self.zmp_by_stamp[_ns(msg.header.stamp)] = (msg.point.x, msg.point.y)
 
     # --- live preview ------------------------------------------------------------------------
+    def _preview_worker(self) -> None:
+        """Maps the latest short window in its own thread: frame intake never waits for it, and
+        requests that come while it is busy are dropped (a preview only needs the newest)."""
+        while True:
+            self._preview_wake.wait()
+            self._preview_wake.clear()
+            msg, self._preview_request = self._preview_request, None
+            if msg is not None:
+                self._preview(msg)
+
     def _preview(self, last: MocapFrame) -> None:
         with self.lock:
+            if self.buffer.info is None:
+                return
             window = int(float(self.get_parameter("preview_window_s").value) * (self.buffer.info.frame_rate_hz or 100))
             if len(self.buffer) < max(window, 10):
                 return

@@ -1,40 +1,44 @@
-"""A small rclpy participant for watching the ROS graph (node discovery) from a tool or test."""
+"""A small rclpy participant for the orchestrator and tools: watches the ROS graph, calls
+services, subscribes and records. Its executor spins in a background thread, so every wait here
+is on an event, and heavy topics (a recorder) are served while the caller waits."""
 
 from __future__ import annotations
+
+import threading
 
 from ..ros_env import apply_ros_environment
 
 
 class GraphProbe:
-    def __init__(self, domain_id: int | None = None, name: str = "retarget_graph_probe"):
+    def __init__(self, domain_id: int | None = None, name: str = "retarget_graph_probe", threads: int = 2):
         apply_ros_environment(domain_id)
         import rclpy
         from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
 
         self._rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
-        self._guard = self.node.create_guard_condition(lambda: None)
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
         self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True, name=f"spin-{name}")
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # context shut down by close()
+            pass
 
     def node_names(self) -> set[str]:
         return {name for name, _ns in self.node.get_node_names_and_namespaces()}
 
     def wait_for_graph_change(self, timeout_s: float) -> None:
         # rclpy has no wait on graph events (ros2/rclpy#929; its own wait_for_node polls too):
-        # spin briefly so discovery traffic is processed, then the caller looks again.
-        self.executor.spin_once(timeout_sec=timeout_s)
+        # the caller looks again after this bounded pause while discovery runs in the spin thread.
+        threading.Event().wait(timeout_s)
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-
-    # --- small conveniences for the orchestrator and tests ------------------------------------
     def call_trigger(self, service: str, timeout_s: float = 10.0) -> str:
         """Call a std_srvs/Trigger service; returns its message or raises RuntimeError."""
         from std_srvs.srv import Trigger
@@ -43,24 +47,30 @@ class GraphProbe:
         try:
             if not client.wait_for_service(timeout_sec=timeout_s):
                 raise RuntimeError(f"service {service} not available after {timeout_s:.0f} s")
-            future = client.call_async(Trigger.Request())
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-            if not future.done():
-                raise RuntimeError(f"service {service} did not answer within {timeout_s:.0f} s")
-            result = future.result()
+            result = self.wait_future(client.call_async(Trigger.Request()), timeout_s, service)
             if not result.success:
                 raise RuntimeError(f"service {service} refused: {result.message}")
             return result.message
         finally:
             self.node.destroy_client(client)
 
+    def wait_future(self, future, timeout_s: float, what: str):
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s):
+            raise RuntimeError(f"{what} did not answer within {timeout_s:.0f} s")
+        return future.result()
+
     def watch_clip_events(self, topic: str, callback) -> None:
         """Subscribe (latched QoS) to a retarget_msgs/ClipInfo topic; callback(msg) per event."""
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from retarget_msgs.msg import ClipInfo
 
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(ClipInfo, topic, callback, qos)
+        from ..ros.qos import LATCHED
 
-    def spin_once(self, timeout_s: float) -> None:
-        self.executor.spin_once(timeout_sec=timeout_s)
+        self.node.create_subscription(ClipInfo, topic, callback, LATCHED)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)

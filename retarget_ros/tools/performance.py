@@ -47,11 +47,7 @@ def perform_in_graph(motion, robot: str, enabled: dict, control_rate_hz: float =
         pub.publish(robot_motion_msg(motion))
         t0 = time.monotonic()
 
-        def finished() -> bool:
-            probe.spin_once(0.05)
-            return done.is_set()
-
-        graph.wait(until=finished, timeout=timeout_s)
+        graph.wait(until=done.is_set, timeout=timeout_s)
         result["wall_time_s"] = time.monotonic() - t0
         result["real_time_factor"] = motion.duration_s / result["wall_time_s"]
         return result
