@@ -12,7 +12,7 @@ mocap_player:
 human_zmp_estimator:
   ros__parameters:
     human_params: ""        # fitted YAML (config/humans/NAME.yaml); empty: anthropometric defaults
-    filter_cutoff_hz: 6.0
+    filter_cutoff_hz: 4.0   # acceleration gain -3 dB (see human_model.DEFAULT_CUTOFF_HZ)
 
 kinematic_mapper:
   ros__parameters:

@@ -74,3 +74,23 @@ def synthetic_bag(tmp_path) -> Path:
     from retarget_ros.ros.bag_export import write_motion_bag
 
     return write_motion_bag(synthetic_motion(), tmp_path / "synthetic_bag", clip_id="synthetic")
+
+
+def short_bag_from(bag: Path, out: Path, seconds: float, clip_id: str) -> Path:
+    """The first ``seconds`` of a bundled bag, as a new bag (fast graph tests on real motion)."""
+    from retarget_ros.ros.bag_export import write_motion_bag
+    from retarget_ros.ros.clip_source import load_clip
+    from retarget_ros.ros.messages import MocapFrameBuffer
+
+    info, frames = load_clip(bag)
+    buf = MocapFrameBuffer()
+    buf.reset(info)
+    for f in frames[: int(round(seconds * info.frame_rate_hz))]:
+        buf.add(f)
+    return write_motion_bag(buf.motion(), out, clip_id=clip_id)
+
+
+@pytest.fixture(scope="session")
+def short_dance_bag(tmp_path_factory) -> Path:
+    return short_bag_from(REPO / "bags" / "cmu_05_02_modern_dance", tmp_path_factory.mktemp("bags") / "dance3s", 3.0,
+                          "dance3s")

@@ -41,6 +41,8 @@ class DynamicMappingService(Node):
 
     def _serve(self, req, resp):
         t0 = time.monotonic()
+        self.get_logger().info(f"request: clip '{req.motion.clip_id}', {len(req.motion.joints.points)} frames, "
+                               f"{req.zmp_method or 'projection'}")
         try:
             options = self._options(req)
             if options.zmp_method not in ("projection", "nakaoka"):

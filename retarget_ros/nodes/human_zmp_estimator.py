@@ -20,7 +20,7 @@ from retarget_msgs.msg import ClipInfo, MocapFrame
 from visualization_msgs.msg import MarkerArray
 
 from ..errors import RetargetError
-from ..human_model import HumanModelParams, StreamingZmpEstimator
+from ..human_model import DEFAULT_CUTOFF_HZ, HumanModelParams, StreamingZmpEstimator
 from ..human_skeleton import HumanLandmarks
 from ..motion import MocapMotion
 from ..ros.messages import points_array, time_msg, to_seconds
@@ -34,7 +34,7 @@ class HumanZmpEstimator(Node):
     def __init__(self) -> None:
         super().__init__("human_zmp_estimator")
         self.declare_parameter("human_params", "")
-        self.declare_parameter("filter_cutoff_hz", 6.0)
+        self.declare_parameter("filter_cutoff_hz", DEFAULT_CUTOFF_HZ)
         self.declare_parameter("batch_period_s", 0.03)
         self.declare_parameter("visualization_rate_hz", 30.0)
         self.params_file = self.get_parameter("human_params").value or None
@@ -54,6 +54,7 @@ class HumanZmpEstimator(Node):
         self.lock = threading.Lock()
         self.info: ClipInfo | None = None
         self.estimator: StreamingZmpEstimator | None = None
+        self.calibration = None
         self._reset_stats()
         # Wall-clock timer: it must keep draining after the replay clock stops at the clip's end.
         self.create_timer(float(self.get_parameter("batch_period_s").value), self._drain,
@@ -72,6 +73,7 @@ class HumanZmpEstimator(Node):
             with self.lock:
                 self.info = info
                 self.estimator = None
+                self.calibration = None
                 self.pending.clear()
                 self._reset_stats()
         elif info.event == ClipInfo.EVENT_END and self.info is not None and info.clip_id == self.info.clip_id:
@@ -103,10 +105,14 @@ class HumanZmpEstimator(Node):
         motion = MocapMotion(names, positions, info.frame_rate_hz, batch[0].kind, info.source_file, info.terms,
                              _finite_or_none(info.subject_mass_kg), _finite_or_none(info.subject_height_m))
         try:
-            landmarks = HumanLandmarks.from_motion(motion)
+            # Clip constants (floor, pelvis correction, heel offsets) come from the first batch, so
+            # later batches continue the same landmarks instead of re-estimating them.
+            landmarks = HumanLandmarks.from_motion(motion, calibration=self.calibration)
         except RetargetError as exc:
             self.get_logger().error(f"clip '{info.clip_id}': {exc}", throttle_duration_sec=5.0)
             return
+        if self.calibration is None:
+            self.calibration = landmarks.extras.get("calibration")
         if self.estimator is None:
             params = (self.fitted.rescaled(landmarks.height_m, landmarks.mass_kg) if self.fitted is not None
                       else HumanModelParams.default(landmarks.height_m, landmarks.mass_kg))

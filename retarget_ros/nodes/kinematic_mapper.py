@@ -58,7 +58,6 @@ class KinematicMapper(Node):
         self.metrics_pub = metrics_publisher(self)
         self.client = DynamicMappingClient(self, callback_group=ReentrantCallbackGroup())
         self._last_preview = 0.0
-        self._mapped_clips: set[str] = set()
         self._end_info: ClipInfo | None = None  # END seen, frames still in flight
         self._last_frame_time = time.monotonic()
         self._preview_request = None
@@ -75,7 +74,7 @@ class KinematicMapper(Node):
                 self.buffer.reset(info)
                 self.zmp_by_stamp.clear()
             self.get_logger().info(f"clip '{info.clip_id}' started: {info.frame_count} frames at {info.frame_rate_hz:g} Hz")
-        elif info.event == ClipInfo.EVENT_END and info.clip_id not in self._mapped_clips:
+        elif info.event == ClipInfo.EVENT_END:
             # The END event can overtake frames still queued on the other topic: map once all
             # frames are in, or when none has come for end_grace_s.
             with self.lock:
@@ -92,7 +91,6 @@ class KinematicMapper(Node):
             if not (complete or stalled):
                 return
             self._end_info = None
-            self._mapped_clips.add(info.clip_id)
             buffer, self.buffer = self.buffer, MocapFrameBuffer()
             zmp = dict(self.zmp_by_stamp)
         # The whole-clip work runs beside the executor so topics keep flowing meanwhile.

@@ -1,0 +1,225 @@
+"""Balance controllers: unit tests on simple models, then closed loop in MuJoCo (G1)."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pytest
+
+from retarget_ros.balance import (BalanceController, FootImpedance, OrientationPI, PelvisZmpController,
+                                  desired_normal_forces, load_gains)
+from retarget_ros.footprint import DOUBLE, LEFT, RIGHT
+from retarget_ros.perform import perform, synthetic_step_motion, synthetic_sway_motion
+from retarget_ros.robot_model import RobotModel
+from retarget_ros.sim import SimRobot
+
+ALL_ON = {"pelvis_zmp": True, "orientation": True, "foot_impedance": True}
+ALL_OFF = {k: False for k in ALL_ON}
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return RobotModel.load("g1")
+
+
+@pytest.fixture(scope="module")
+def sway(g1):
+    return synthetic_sway_motion(g1, duration_s=3.0, rate_hz=100.0, amplitude=0.03, frequency_hz=0.5)
+
+
+# ---------------------------------------------------------------- unit: pelvis-ZMP on a cart-table
+
+
+def _cart_table(ctrl, d=0.01, omega2=15.0, dt=0.002, T=20.0):
+    """Pelvis = CoM follows the command exactly; p = c - c''/omega^2 + d (constant ZMP offset d)."""
+    c_prev = c = 0.0
+    p = 0.0
+    for _ in range(int(T / dt)):
+        cmd = ctrl.update(dt, [0.0, 0.0], [p, p], [0.0, 0.0], [c, c])[0]
+        acc = (cmd - 2 * c + c_prev) / dt**2
+        c_prev, c = c, cmd
+        p = c - acc / omega2 + d
+    return p, c
+
+
+def test_pelvis_zmp_sign_and_convergence():
+    # stabilising sign (-1): the ZMP error d is cut to d kq / (kp + kq); the pelvis moves against it
+    p, c = _cart_table(PelvisZmpController(kp=0.6, kq=0.2, zmp_sign=-1.0, zmp_filter_tau=0.1))
+    assert abs(p - 0.01 * 0.2 / 0.8) < 5e-4 and c < 0
+    # the paper's sign (+1) with kq > kp: stable but the ZMP error grows to d kq / (kq - kp)
+    p_paper, _ = _cart_table(PelvisZmpController(kp=0.3, kq=0.6, zmp_sign=1.0, zmp_filter_tau=0.1))
+    assert abs(p_paper - 0.01 * 0.6 / 0.3) < 1e-3
+    # offset saturation
+    ctrl = PelvisZmpController(kp=5.0, kq=0.0, zmp_sign=-1.0, zmp_filter_tau=0.0, max_offset=0.02)
+    for _ in range(2000):
+        ctrl.update(0.002, [0.0, 0.0], [0.1, 0.1], [0, 0], [0, 0])
+    assert np.allclose(ctrl.offset, -0.02)
+
+
+def test_orientation_pi_removes_droop_and_antiwindup():
+    pi = OrientationPI(kP=0.3, kI=2.0, max_integral=0.1, max_correction=0.15)
+    droop = np.array([0.02, -0.03])  # compliance: measured = reference + droop (one tick late)
+    ref = np.zeros(2)
+    meas = droop.copy()
+    for _ in range(3000):
+        ref = pi.update(0.002, [0.0, 0.05], meas)
+        meas = ref + droop
+    np.testing.assert_allclose(meas, [0.0, 0.05], atol=1e-4)
+    # saturation: a huge error never winds the integral past its clamp
+    pi = OrientationPI(kP=0.3, kI=2.0, max_integral=0.1, max_correction=0.15)
+    for _ in range(5000):
+        out = pi.update(0.002, [0.0, 0.0], [1.0, -1.0])
+    assert np.all(np.abs(pi.integral) <= 0.1 + 1e-12)
+    np.testing.assert_allclose(out, [-0.15, 0.15])
+
+
+def test_foot_impedance_sign_and_static_offset():
+    imp = FootImpedance(mass=10.0, damping=1500.0, stiffness=30000.0, max_offset=0.02)
+    for _ in range(2000):
+        off = imp.update(0.002, {"left": 400.0, "right": 100.0}, {"left": 100.0, "right": 100.0})
+    assert off["left"][0] == pytest.approx(300.0 / 30000.0, rel=1e-3)  # overloaded foot yields upwards
+    assert off["right"][0] == pytest.approx(0.0, abs=1e-9)
+    w = 300.0
+    assert desired_normal_forces(w, LEFT, [0, 0], [0, 0.1], [0, -0.1]) == {"left": w, "right": 0.0}
+    assert desired_normal_forces(w, RIGHT, [0, 0], [0, 0.1], [0, -0.1]) == {"left": 0.0, "right": w}
+    fd = desired_normal_forces(w, DOUBLE, [0, 0.05], [0, 0.1], [0, -0.1])
+    assert fd["left"] == pytest.approx(0.75 * w) and fd["right"] == pytest.approx(0.25 * w)
+
+
+def test_gains_file_and_open_loop(g1, sway):
+    gains = load_gains()
+    assert gains["pelvis_zmp"]["zmp_sign"] == 1.0 and gains["enabled"]["orientation"] is True
+    ctrl = BalanceController(g1, sway, gains, ALL_OFF)
+    sim = SimRobot(g1, 500)
+    st = sim.reset(sway.q_full(0))
+    q, dbg = ctrl.update(1.005, st, 0.002)
+    np.testing.assert_allclose(q, 0.5 * (sway.q_joints[100] + sway.q_joints[101]), atol=1e-12)
+    for key in ("zmp_desired", "zmp_measured", "pelvis_error", "joint_velocity_cmd"):
+        assert key in dbg
+
+
+def test_controllers_on_reproduce_the_plan_at_rest(g1, sway):
+    """With no error the closed-loop leg IK reproduces the motion's legs."""
+    ctrl = BalanceController(g1, sway, None, ALL_ON)
+    sim = SimRobot(g1, 500)
+    st = sim.reset(sway.q_full(0))
+    q, dbg = ctrl.update(0.0, st, 0.002)
+    assert np.max(np.abs(q - sway.q_joints[0])) < 0.02
+
+
+# ---------------------------------------------------------------- closed loop in MuJoCo
+
+
+def test_zmp_step_static_sign_behaviour(g1):
+    """Desired ZMP 15 mm off the standing one (a static ZMP offset): the slow static form
+    (zmp_sign -1) pulls the measured ZMP towards it; the paper's sign (+1, default gains)
+    amplifies it by about kq / (kq - kp), as the cart-table analysis predicts."""
+    m = synthetic_sway_motion(g1, duration_s=3.0, amplitude=0.0)
+    m.zmp_desired.xy[:] += 0.015
+    only = {"pelvis_zmp": True, "orientation": False, "foot_impedance": False}
+    static = {"pelvis_zmp": {"zmp_sign": -1.0, "kp": [0.3, 0.3], "kq": [0.1, 0.1]}}
+
+    def final_error(gains, enabled):
+        s = perform(m, g1, gains, enabled, 500.0, settle_before_s=0.0, settle_after_s=0.0).series
+        return np.linalg.norm(np.nanmean(s["zmp_measured"][-250:] - s["zmp_desired"][-250:], axis=0))
+
+    e0 = final_error(None, ALL_OFF)
+    e_static = final_error(static, only)
+    e_paper = final_error(None, only)
+    print(f"ZMP step 15 mm: final error open loop {1000 * e0:.1f} mm, zmp_sign -1 (kp .3 kq .1) {1000 * e_static:.1f} mm, "
+          f"paper sign +1 (kp 2 kq 4) {1000 * e_paper:.1f} mm")
+    assert e_static < 0.7 * e0
+    assert e_paper > e0
+
+
+def test_sway_on_and_off(g1, sway):
+    on = perform(sway, g1, None, ALL_ON, 500.0)
+    off = perform(sway, g1, None, ALL_OFF, 500.0)
+    print(f"sway 3 cm 0.5 Hz, controllers on : {on.summary()}")
+    print(f"sway 3 cm 0.5 Hz, controllers off: {off.summary()}")
+    assert not on.fell, on.fall_reason
+    assert on.zmp_inside_fraction >= 0.99
+    assert on.zmp_rms < off.zmp_rms and on.pelvis_rms < off.pelvis_rms
+
+
+def test_push_on_trunk_survived(g1, sway):
+    dist = {"push_force": [0.0, 60.0, 0.0], "push_duration": 0.2, "push_time": 1.0}
+    on = perform(sway, g1, None, ALL_ON, 500.0, disturbances=dist)
+    off = perform(sway, g1, None, ALL_OFF, 500.0, disturbances=dist)
+    print(f"push 60 N x 0.2 s on the trunk during sway, on : {on.summary()}")
+    print(f"push 60 N x 0.2 s on the trunk during sway, off: {off.summary()}")
+    assert not on.fell, on.fall_reason
+    assert on.zmp_rms < off.zmp_rms
+
+
+def test_trunk_mass_error_survived(g1, sway):
+    on = perform(sway, g1, None, ALL_ON, 500.0, disturbances={"mass_factor": 1.1})
+    off = perform(sway, g1, None, ALL_OFF, 500.0, disturbances={"mass_factor": 1.1})
+    print(f"trunk mass x1.1 during sway, on : {on.summary()}")
+    print(f"trunk mass x1.1 during sway, off: {off.summary()}")
+    assert not on.fell, on.fall_reason
+    assert on.zmp_inside_fraction >= 0.99
+    assert on.zmp_rms < off.zmp_rms
+
+
+def test_talos_sway_on_and_off():
+    talos = RobotModel.load("talos")
+    m = synthetic_sway_motion(talos, duration_s=3.0, rate_hz=100.0, amplitude=0.03, frequency_hz=0.5)
+    on = perform(m, talos, None, ALL_ON, 500.0)
+    off = perform(m, talos, None, ALL_OFF, 500.0)
+    print(f"Talos sway 3 cm 0.5 Hz, controllers on : {on.summary()}")
+    print(f"Talos sway 3 cm 0.5 Hz, controllers off: {off.summary()}")
+    assert not on.fell, on.fall_reason
+    assert on.zmp_inside_fraction >= 0.99
+    assert on.zmp_rms < off.zmp_rms
+
+
+def test_orientation_pi_removes_pelvis_droop_in_sim(g1):
+    """Trunk 50 % heavier than modelled: the hip joints droop, the pelvis pitches; Eq. 14 from
+    the IMU brings the pelvis back to its planned roll/pitch."""
+    m = synthetic_sway_motion(g1, duration_s=2.0, amplitude=0.0)
+    only = {"pelvis_zmp": False, "orientation": True, "foot_impedance": False}
+    dist = {"mass_factor": 1.5}
+    off = perform(m, g1, None, ALL_OFF, 500.0, disturbances=dist).series["pelvis_rp_error"]
+    on = perform(m, g1, None, only, 500.0, disturbances=dist).series["pelvis_rp_error"]
+    e_off = np.abs(np.nanmean(off[-200:], axis=0)).max()
+    e_on = np.abs(np.nanmean(on[-200:], axis=0)).max()
+    print(f"trunk x1.5 standing: final pelvis roll/pitch error open loop {1000 * e_off:.2f} mrad, orientation PI {1000 * e_on:.2f} mrad")
+    assert e_on < 0.25 * e_off
+
+
+def test_single_step_needs_the_controllers(g1):
+    """One step (CoM over the left foot, right foot lifted 3 cm and put back): open loop the
+    joint compliance and the touch-down tip G1 over its 5 cm wide sole; closed loop it stays up."""
+    m = synthetic_step_motion(g1, shift_s=2.5)
+    on = perform(m, g1, None, ALL_ON, 500.0)
+    off = perform(m, g1, None, ALL_OFF, 500.0)
+    print(f"G1 single step, controllers on : {on.summary()}, peak Fz {on.peak_normal_force}")
+    print(f"G1 single step, controllers off: {off.summary()}")
+    assert not on.fell, on.fall_reason
+    assert on.zmp_inside_fraction >= 0.99
+    assert off.fell
+
+
+def test_landing_on_higher_ground_talos():
+    """Talos steps onto ground 5 mm higher than planned (the swing foot meets it while still
+    moving down): the foot-landing impedance yields, the impact peak drops, the robot stays up."""
+    talos = RobotModel.load("talos")
+    m = synthetic_step_motion(talos, shift_s=2.5, landing_error=0.005)
+    on = perform(m, talos, None, ALL_ON, 500.0)
+    off = perform(m, talos, None, ALL_OFF, 500.0)
+    swing = np.flatnonzero(m.support != DOUBLE)
+    t0, t1 = swing[0] / m.rate_hz, swing[-1] / m.rate_hz + 0.5  # swing + 0.5 s after touch-down
+
+    def landing_peak(r):
+        s = r.series
+        w = (s["t"] >= t0) & (s["t"] <= t1)
+        return float(np.max(s["normal_force"][w, 1]))
+
+    p_on, p_off = landing_peak(on), landing_peak(off)
+    print(f"Talos step, ground +5 mm, controllers on : {on.summary()}, landing peak Fz {p_on:.0f} N")
+    print(f"Talos step, ground +5 mm, controllers off: {off.summary()}, landing peak Fz {p_off:.0f} N")
+    assert not on.fell, on.fall_reason
+    assert off.fell
+    assert p_on < 0.5 * p_off

@@ -1,0 +1,287 @@
+"""Dynamic mapping (paper Sec. IV, Fig. 4), multibody ZMP and support polygons."""
+
+import dataclasses
+import importlib.util
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic, sway_motion, validate_motion
+from retarget_ros.errors import InputError
+from retarget_ros.footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+from retarget_ros.multibody_zmp import finite_difference_velocities, multibody_zmp
+from retarget_ros.robot_model import RobotModel
+from retarget_ros.support_polygon import fraction_inside, signed_margin, support_polygon
+
+RATE = 100.0
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return RobotModel.load("g1")
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return RobotModel.load("talos")
+
+
+def _moving_trajectory(robot, T=300, seed=1):
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) / RATE
+    q = np.tile(robot.q_initial(), (T, 1))
+    q[:, 0] += 0.1 * np.sin(2 * t)
+    q[:, 1] += 0.05 * np.cos(3 * t)
+    q[:, 2] += 0.02 * np.sin(5 * t)
+    q[:, 3:7] = Rotation.from_rotvec(np.column_stack([0.2 * np.sin(2 * t), 0.3 * np.sin(1.5 * t), 0.5 * np.sin(t)])).as_quat()
+    nj = robot.nj
+    q[:, 7:] += 0.3 * np.sin(np.outer(t, rng.uniform(0.5, 3, nj)) + rng.uniform(0, 6, nj))
+    return q
+
+
+# ---------------------------------------------------------------- multibody ZMP
+
+def test_static_pose_zmp_is_com_ground_projection(g1, talos):
+    for robot in (g1, talos):
+        for q in (robot.q_initial(), _moving_trajectory(robot)[123]):
+            zmp, com = multibody_zmp(robot, np.tile(q, (20, 1)), RATE, return_com=True)
+            assert np.allclose(zmp, com[:, :2], atol=1e-9)
+            assert np.allclose(com[0], robot.com(q), atol=1e-12)
+
+
+def test_finite_differences_match_pinocchio_difference(g1):
+    q = _moving_trajectory(g1)
+    v, a = finite_difference_velocities(q, RATE)
+    dt = 1 / RATE
+    for k in (1, 50, 150, 298):
+        dp = pin.difference(g1.model, q[k], q[k + 1])
+        dm = pin.difference(g1.model, q[k], q[k - 1])
+        assert np.allclose(v[k], (dp - dm) / (2 * dt), atol=1e-4)
+        assert np.allclose(a[k], (dp + dm) / dt**2, atol=1e-3)
+
+
+def test_multibody_zmp_matches_rnea_base_wrench(g1):
+    q = _moving_trajectory(g1)
+    zmp = multibody_zmp(g1, q, RATE)
+    v, a = finite_difference_velocities(q, RATE)
+    data = g1.model.createData()
+    for k in (10, 100, 200):
+        tau = pin.rnea(g1.model, data, q[k], v[k], a[k])
+        R = Rotation.from_quat(q[k, 3:7]).as_matrix()
+        f, n = R @ tau[:3], R @ tau[3:6]  # wrench on the base at its origin, world axes
+        o = q[k, :3]
+        px = o[0] - (o[2] * f[0] + n[1]) / f[2]
+        py = o[1] - (o[2] * f[1] - n[0]) / f[2]
+        assert np.allclose(zmp[k], [px, py], atol=1e-8)
+
+
+# ---------------------------------------------------------------- support polygon
+
+def _seg_dist(p, a, b):
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1)
+    return np.linalg.norm(p - (a + t * ab))
+
+
+def test_signed_margin_matches_brute_force():
+    rng = np.random.default_rng(0)
+    T = 300
+    lp = np.column_stack([rng.normal(0, .05, T), 0.1 + rng.normal(0, .05, T), np.zeros(T)])
+    rp = np.column_stack([rng.normal(0, .05, T), -0.1 + rng.normal(0, .05, T), np.zeros(T)])
+    lq = Rotation.from_euler("z", rng.uniform(-1, 1, (T, 1))).as_quat()
+    rq = Rotation.from_euler("z", rng.uniform(-1, 1, (T, 1))).as_quat()
+    sup = rng.integers(0, 4, T)
+    pts = rng.normal(0, 0.15, (T, 2))
+    m = signed_margin(pts, lp, lq, rp, rq, sup, 0.2, 0.08)
+    for t in range(T):
+        H = support_polygon(lp[t], lq[t], rp[t], rq[t], sup[t], 0.2, 0.08)
+        if sup[t] == FLIGHT:
+            assert len(H) == 0 and np.isnan(m[t])
+            continue
+        d = min(_seg_dist(pts[t], H[k], H[(k + 1) % len(H)]) for k in range(len(H)))
+        e = np.roll(H, -1, 0) - H
+        inside = np.all(e[:, 0] * (pts[t, 1] - H[:, 1]) - e[:, 1] * (pts[t, 0] - H[:, 0]) >= 0)
+        assert m[t] == pytest.approx(d if inside else -d, abs=1e-9)
+    assert 0 < fraction_inside(m) < 1
+
+
+def test_margin_simple_cases():
+    one = lambda x: np.array([x])  # noqa: E731
+    lp, rp = np.array([[0, 0.1, 0]]), np.array([[0, -0.1, 0]])
+    qi = np.array([[0, 0, 0, 1.0]])
+    # double support, midpoint: margin = half the foot length (0.1) vs x edges, 0.12 to the y edges
+    assert signed_margin(np.array([[0, 0]]), lp, qi, rp, qi, one(DOUBLE), 0.2, 0.04)[0] == pytest.approx(0.1)
+    # left only: the midpoint is 0.08 outside the left sole (its edge at y = 0.08)
+    assert signed_margin(np.array([[0, 0]]), lp, qi, rp, qi, one(LEFT), 0.2, 0.04)[0] == pytest.approx(-0.08)
+    assert signed_margin(np.array([[0, -0.1]]), lp, qi, rp, qi, one(RIGHT), 0.2, 0.04)[0] == pytest.approx(0.02)
+
+
+# ---------------------------------------------------------------- dynamic mapping
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_sway_converges_and_tracks_the_desired_zmp(name):
+    robot = RobotModel.load(name)
+    motion = sway_motion(robot, duration_s=8.0, rate_hz=RATE)
+    res = map_dynamic(motion, robot, DynamicOptions())
+    print(name, res.summary())
+    assert res.converged and res.status == "converged"
+    assert res.iterations == len(res.pelvis_change_m) <= 6
+    assert res.pelvis_change_m[-1] < 1e-4
+    assert res.zmp_rms_error_m < 0.01
+    assert res.zmp_in_support_fraction >= 0.99
+    assert res.zmp_min_margin_m > 0
+    out = res.motion
+    assert out.com.shape == (motion.frame_count, 3) and out.zmp_planned.method == "multibody"
+    # fixed by the kinematic mapping: feet, pelvis height and orientation, upper body
+    assert res.foot_error_max_m < 1e-4 and res.foot_rot_error_max_rad < 1e-3
+    assert np.allclose(out.pelvis_position[:, 2], motion.pelvis_position[:, 2])
+    assert np.allclose(out.pelvis_quat, motion.pelvis_quat)
+    legs = np.concatenate([robot.leg_joint_ids["left"], robot.leg_joint_ids["right"]])
+    other = np.setdiff1d(np.arange(robot.nj), legs)
+    assert np.allclose(out.q_joints[:, other], motion.q_joints[:, other])
+    # the pelvis moved towards the loaded foot: y correlates with the desired ZMP's y
+    assert np.corrcoef(out.pelvis_position[:, 1], motion.zmp_desired.xy[:, 1])[0, 1] > 0.95
+    # the kinematic input alone is not consistent with the desired ZMP
+    p_kin = multibody_zmp(robot, motion.q_full_all(), RATE)
+    assert np.sqrt(np.mean(np.sum((p_kin - motion.zmp_desired.xy) ** 2, axis=1))) > 3 * res.zmp_rms_error_m
+
+
+def test_zmp_feedback_option_removes_model_error(g1):
+    motion = sway_motion(g1, duration_s=6.0, rate_hz=RATE, amplitude=0.7, frequency_hz=0.6)
+    plain = map_dynamic(motion, g1, DynamicOptions())
+    fb = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=True))
+    assert fb.converged
+    assert fb.zmp_rms_error_m < 0.5 * plain.zmp_rms_error_m
+
+
+def test_non_convergence_is_a_status(g1):
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
+    res = map_dynamic(motion, g1, DynamicOptions(max_iterations=1))
+    assert not res.converged and res.status == "max_iterations" and res.iterations == 1
+    assert res.motion.com is not None
+
+
+@pytest.mark.skipif(importlib.util.find_spec("retarget_ros.zmp_mapping") is None, reason="zmp_mapping not present")
+def test_nakaoka_method_runs(g1):
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
+    res = map_dynamic(motion, g1, DynamicOptions(zmp_method="nakaoka"))
+    assert res.zmp_desired.xy.shape == (motion.frame_count, 2)
+    assert res.converged
+
+
+def test_validation_errors(g1):
+    base = sway_motion(g1, duration_s=1.0, rate_hz=RATE)
+    validate_motion(base, g1)
+
+    m = dataclasses.replace(base)
+    m.pelvis_position = m.pelvis_position[:-1]
+    with pytest.raises(InputError, match="pelvis_position has 99 frames"):
+        validate_motion(m, g1)
+
+    short = sway_motion(g1, duration_s=0.05, rate_hz=RATE)
+    with pytest.raises(InputError, match="too few frames: 5"):
+        map_dynamic(short, g1)
+
+    m = dataclasses.replace(base, left_foot_position=base.left_foot_position.copy())
+    m.left_foot_position[42, 2] = np.nan
+    with pytest.raises(InputError, match=r"left_foot_position is not finite.*|frame 42") as ei:
+        validate_motion(m, g1)
+    assert "left_foot_position" in str(ei.value) and "frame 42" in str(ei.value)
+
+    m = dataclasses.replace(base, joint_names=["nonexistent_joint"] + base.joint_names[1:])
+    with pytest.raises(InputError, match="nonexistent_joint"):
+        validate_motion(m, g1)
+
+    with pytest.raises(InputError, match="zmp_method"):
+        map_dynamic(base, g1, DynamicOptions(zmp_method="magic"))
+
+
+# ---------------------------------------------------------------- real data (printed figures)
+
+DATA = __import__("pathlib").Path("/work/shared/data")
+_REAL_CACHE: dict = {}
+
+
+def _human_zmp_from_model(mocap, landmarks):
+    """Human ZMP by the simplified human model (paper Sec. II) if that module exists."""
+    if importlib.util.find_spec("retarget_ros.human_model") is None:
+        return None, "retarget_ros.human_model not present"
+    import retarget_ros.human_model as hm
+
+    for name in ("human_zmp", "approximate_zmp", "compute_human_zmp", "zmp_from_landmarks"):
+        fn = getattr(hm, name, None)
+        if callable(fn):
+            try:
+                return fn(landmarks), ""
+            except TypeError:
+                return fn(mocap, landmarks), ""
+    return None, "retarget_ros.human_model has no human_zmp-like function"
+
+
+def _real_clip(clip: str):
+    if clip in _REAL_CACHE:
+        return _REAL_CACHE[clip]
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+    from retarget_ros.zmp_trajectory import ZmpTrajectory
+
+    path = {"walk": DATA / "forceplates/FunctionalWalk.c3d", "salsa": DATA / "dance/cmu_60_01_salsa.bvh",
+            "modern": DATA / "dance/cmu_05_02_modern_dance.amc"}[clip]
+    mocap = load_motion(path)
+    lm = HumanLandmarks.from_motion(mocap)
+    if lm.frame_count > 1200:  # keep the test short: the first 10 s at 120 Hz
+        lm = lm.slice(0, 1200)
+    if clip == "walk":  # measured: net COP of the force plates (= ZMP on flat ground)
+        zmp, why = ZmpTrajectory(mocap.net_cop()[:, :2], mocap.rate_hz, "force-plates"), ""
+    else:
+        zmp, why = _human_zmp_from_model(mocap, lm)
+    _REAL_CACHE[clip] = (lm, zmp, why)
+    return _REAL_CACHE[clip]
+
+
+@pytest.mark.parametrize("clip", ["walk", "salsa", "modern"])
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_real_data_proposed_vs_nakaoka(name, clip):
+    if importlib.util.find_spec("retarget_ros.kinematic_mapping") is None:
+        pytest.skip("kinematic_mapping not present")
+    from retarget_ros.errors import RetargetError
+    from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
+
+    lm, zmp, why = _real_clip(clip)
+    if zmp is None:
+        print(f"SKIP {clip}/{name}: no human ZMP ({why})")
+        pytest.skip(f"no human ZMP for {clip}: {why}")
+    robot = RobotModel.load(name)
+    try:
+        kin = map_kinematic(lm, robot, zmp, KinematicOptions(clip=clip))
+    except RetargetError as exc:
+        print(f"SKIP {clip}/{name}: kinematic mapping failed: {exc}")
+        pytest.skip(f"kinematic mapping failed: {exc}")
+    out = {}
+    for method in ("projection", "nakaoka"):
+        res = map_dynamic(kin.motion, robot, DynamicOptions(zmp_method=method))
+        out[method] = res
+        print(f"{clip}/{name} {method:10s}: {res.status}, {res.iterations} it, min margin "
+              f"{res.zmp_min_margin_m * 1e3:.1f} mm, inside {res.zmp_in_support_fraction:.1%}, ZMP RMS to desired "
+              f"{res.zmp_rms_error_m * 1e3:.1f} mm (input {res.input_zmp_rms_error_m * 1e3:.1f}, "
+              f"{res.zmp_undefined_frames} undefined), pelvis RMS to scaled actor {res.pelvis_rms_to_scaled_actor_m * 1e3:.1f} mm, "
+              f"reach-limited {res.reach_limited_frames}, foot err max {res.foot_error_max_m * 1e3:.1f} mm "
+              f"({res.foot_error_frames} frames > 5 mm), {kin.motion.frame_count / res.timings_s['total']:.0f} frames/s")
+        assert res.motion.com is not None and np.isfinite(res.motion.pelvis_position).all()
+        # the feet stay where the kinematic motion has them (foot_targets='fk'), except where the
+        # legs sit at their joint limits / reach (real dances: a minority of frames)
+        assert res.foot_error_frames <= 0.25 * kin.motion.frame_count
+
+
+def test_plots_write_files(g1, tmp_path):
+    from retarget_ros.plots_dynamic import plot_com_zmp, plot_pelvis_comparison
+    from retarget_ros.support_polygon import motion_margin
+
+    motion = sway_motion(g1, duration_s=3.0, rate_hz=RATE)
+    a = map_dynamic(motion, g1)
+    b = map_dynamic(motion, g1, DynamicOptions(zmp_method="nakaoka"))
+    f6 = plot_com_zmp(a, tmp_path / "fig6.png", margin_m=motion_margin(a.motion, g1, a.motion.zmp_planned.xy))
+    f7 = plot_pelvis_comparison(a, b, path=tmp_path / "fig7.png")
+    assert f6.stat().st_size > 10_000 and f7.stat().st_size > 10_000

@@ -1,0 +1,249 @@
+"""Kinematic mapping: support phases, Eq. 6, blends, Nakaoka baseline, synthetic and real clips."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from conftest import real_data_dir  # noqa: E402
+from synthetic_human import walk  # noqa: E402
+
+from retarget_ros.errors import InputError  # noqa: E402
+from retarget_ros.footprint import DOUBLE, LEFT, RIGHT, Footprint  # noqa: E402
+from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic  # noqa: E402
+from retarget_ros.robot_model import RobotModel  # noqa: E402
+from retarget_ros.support_phases import SupportOptions, detect_support, hysteresis_contact  # noqa: E402
+from retarget_ros.zmp_mapping import blend_phase_changes, eq6_projection, nakaoka_zmp, project_zmp  # noqa: E402
+from retarget_ros.zmp_trajectory import ZmpTrajectory  # noqa: E402
+
+RATE = 100.0
+
+
+# ------------------------------------------------------------------ support phases
+
+def test_hysteresis_does_not_chatter():
+    o = SupportOptions()
+    T = 200
+    h = np.full(T, 0.10)
+    h[50:150] = 0.04 + 0.008 * np.sin(np.arange(100))  # hovers between h_on (0.03) and h_off (0.05)
+    h[60:140] = 0.01 + 0.025 * (np.arange(80) % 2)  # noisy near the floor, sometimes above h_on
+    v = np.zeros(T)
+    c = hysteresis_contact(h, v, o)
+    assert not c[:60].any()  # never got below h_on before 60
+    assert c[60:140].all()  # once down, stays down while below h_off
+    assert not c[150:].any()
+    # speed releases too, and blocks touch-down
+    v2 = np.zeros(T)
+    v2[100:110] = 1.0
+    c2 = hysteresis_contact(np.zeros(T), v2, o)
+    assert c2[:100].all() and not c2[100:110].any() and c2[110:].all()
+
+
+def _feet(T, left_h, right_h, rate=RATE):
+    sole = {"left": np.zeros((T, 3)), "right": np.zeros((T, 3))}
+    sole["left"][:, 1], sole["right"][:, 1] = 0.1, -0.1
+    sole["left"][:, 2], sole["right"][:, 2] = left_h, right_h
+    R = {f: np.tile(np.eye(3), (T, 1, 1)) for f in sole}
+    return sole, R
+
+
+def test_support_phases_footprints_and_codes():
+    T = 300
+    lh = np.zeros(T)
+    rh = np.zeros(T)
+    lh[100:150] = 0.08 * np.sin(np.linspace(0, np.pi, 50))  # left swing
+    rh[200:250] = 0.08 * np.sin(np.linspace(0, np.pi, 50))  # right swing
+    sole, R = _feet(T, lh, rh)
+    sole["left"][150:, 0] = 0.3  # stepped forward
+    sup = detect_support(sole, R, RATE, SupportOptions(floor_z=0.0))
+    assert sup.support[50] == DOUBLE and sup.support[125] == RIGHT and sup.support[225] == LEFT
+    lf = [f for f in sup.footprints if f.foot == "left"]
+    assert len(lf) == 2 and np.isclose(lf[1].position[0], 0.3) and abs(lf[1].yaw) < 1e-9
+
+
+def test_flight_raises_with_frames_and_short_flight_is_bridged():
+    T = 300
+    h = np.zeros(T)
+    h[100:160] = 0.2
+    sole, R = _feet(T, h, h)
+    with pytest.raises(InputError, match=r"flight.*frames 1\d\d-1\d\d"):
+        detect_support(sole, R, RATE, SupportOptions(floor_z=0.0), source="clip.bvh")
+    h2 = np.zeros(T)
+    h2[100:103] = 0.2  # 0.03 s: bridged
+    sole, R = _feet(T, h2, h2)
+    sup = detect_support(sole, R, RATE, SupportOptions(floor_z=0.0, min_swing_s=0.0))
+    assert np.all(sup.support != 0) and sup.bridged_frames >= 1
+
+
+# ------------------------------------------------------------------ ZMP mapping
+
+def test_eq6_projection_and_scaling():
+    a_h, b_h = np.array([[0.0, 0.1]]), np.array([[0.4, -0.1]])
+    a_r, b_r = np.array([[1.0, 0.1]]), np.array([[1.2, -0.1]])  # robot: shorter step
+    s = b_h - a_h
+    n = np.array([[-s[0, 1], s[0, 0]]]) / np.linalg.norm(s)
+    for lam in (0.0, 0.25, 0.5, 1.0):
+        p = a_h + lam * s + 0.05 * n  # off the line: projected
+        out = eq6_projection(p, a_h, b_h, a_r, b_r)
+        assert np.allclose(out, a_r + lam * (b_r - a_r))
+    # outside the segment: clamped to the foot centre
+    assert np.allclose(eq6_projection(a_h - 0.5 * s, a_h, b_h, a_r, b_r), a_r)
+    assert np.allclose(eq6_projection(a_h + 2 * s, a_h, b_h, a_r, b_r, clamp=False), a_r + 2 * (b_r - a_r))
+
+
+def _two_step_case(rate=RATE):
+    T = 300
+    support = np.full(T, DOUBLE, np.int8)
+    support[60:140] = RIGHT  # left swing
+    support[160:240] = LEFT
+    fps_h = [Footprint("left", 0, 59, [0, 0.1, 0], 0), Footprint("right", 0, 159, [0, -0.1, 0], 0),
+             Footprint("left", 140, 299, [0.5, 0.1, 0], 0), Footprint("right", 240, 299, [1.0, -0.1, 0], 0)]
+    fps_r = [Footprint(f.foot, f.start_frame, f.end_frame, f.position * [0.7, 1.2, 1], 0) for f in fps_h]
+    return T, support, fps_h, fps_r
+
+
+def test_projection_zmp_phases_and_blend_continuity():
+    T, support, fps_h, fps_r = _two_step_case()
+    p_h = np.zeros((T, 2))
+    p_h[:, 0] = np.linspace(-0.1, 1.1, T)
+    p_h[:, 1] = 0.02 * np.sin(np.arange(T) / 7.0)
+    raw = project_zmp(p_h, support, fps_h, fps_r, RATE, blend=False)
+    z = project_zmp(p_h, support, fps_h, fps_r, RATE, blend_s=0.2)
+    assert z.method == "projection" and z.xy.shape == (T, 2)
+    # single support, away from the blends: the support-foot centre
+    assert np.allclose(z.xy[100], fps_r[1].position[:2]) and np.allclose(z.xy[200], fps_r[2].position[:2])
+    # double support, away from the blends: on the segment between the robot foot centres
+    a, b = fps_r[1].position[:2], fps_r[2].position[:2]
+    d = z.xy[150] - a
+    cross = d[0] * (b - a)[1] - d[1] * (b - a)[0]
+    assert abs(cross) < 1e-9
+    # the raw mapping jumps at phase changes, the blended one is C1 (small steps, no spikes)
+    assert np.max(np.linalg.norm(np.diff(raw.xy, axis=0), axis=1)) > 0.05
+    step = np.linalg.norm(np.diff(z.xy, axis=0), axis=1)
+    assert step.max() < 0.035  # 0.35 m in a 0.2 s double support: ~1.5x the mean step at the peak
+    acc = np.linalg.norm(np.diff(z.xy, 2, axis=0), axis=1)
+    assert acc.max() < 0.2 * np.max(np.linalg.norm(np.diff(raw.xy, axis=0), axis=1))  # no velocity jumps
+
+
+def test_blend_is_cubic_hermite_matching_ends():
+    T = 100
+    xy = np.zeros((T, 2))
+    xy[50:] = [1.0, 0.0]
+    support = np.full(T, LEFT, np.int8)
+    support[50:] = RIGHT
+    out = blend_phase_changes(xy, support, 100.0, 0.2)
+    assert np.allclose(out[:39], 0) and np.allclose(out[61:], [1, 0])
+    assert np.all(np.diff(out[:, 0]) >= -1e-12)  # monotone
+    assert abs(out[49, 0] + out[50, 0] - 1.0) < 0.06  # symmetric around the change
+
+
+def test_nakaoka_baseline_shape():
+    T, support, fps_h, fps_r = _two_step_case()
+    z = nakaoka_zmp(support, fps_r, RATE)
+    assert z.method == "nakaoka"
+    assert np.allclose(z.xy[100], fps_r[1].position[:2])
+    ds = np.arange(140, 160)  # right -> left double support
+    start, end = fps_r[1].position[:2], fps_r[2].position[:2]
+    s = (z.xy[ds] - start) @ (end - start) / np.dot(end - start, end - start)
+    assert np.all(np.diff(s) > 0) and s[0] < 0.05 and s[-1] > 0.95
+    # third order with zero end velocities: slow at the ends, fast in the middle
+    ds_v = np.diff(s)
+    assert ds_v[0] < ds_v[len(ds_v) // 2] and ds_v[-1] < ds_v[len(ds_v) // 2]
+    # initial double support starts at the midpoint of the feet
+    assert np.allclose(z.xy[0], 0.5 * (fps_r[0].position[:2] + fps_r[1].position[:2]), atol=0.02)
+
+
+# ------------------------------------------------------------------ whole kinematic mapping
+
+def _check(res, robot, tag, slide_mm=5.0, floor_mm=5.0):
+    rep = res.report
+    m = res.motion
+    print(f"{tag}: {rep.summary()}")
+    assert m.q_joints.shape == (rep.frames, robot.nj) and m.frame_count == rep.frames
+    assert np.all(np.isfinite(m.q_joints)) and np.all(np.isfinite(m.zmp_desired.xy))
+    assert rep.position_limit_violations == 0
+    assert np.all(robot.joints_within_limits(m.q_joints))
+    # velocity violations are counted honestly (independent recount)
+    qd = np.abs(np.diff(m.q_joints, axis=0)) * m.rate_hz
+    assert rep.velocity_limit_violations == int(np.count_nonzero(qd > robot.v_max * (1 + 1e-6)))
+    assert rep.stance_slide_max_m * 1000 < slide_mm, f"{tag}: stance slide {rep.stance_slide_max_m * 1000:.1f} mm"
+    assert rep.stance_height_max_m * 1000 < floor_mm, f"{tag}: stance height {rep.stance_height_max_m * 1000:.1f} mm"
+    assert m.actor_pelvis_scaled is not None and m.actor_pelvis_scaled.shape == (rep.frames, 3)
+    assert m.footprints and all(f.position[2] == 0.0 for f in m.footprints)
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_synthetic_walk(name):
+    robot = RobotModel.load(name)
+    lm, zmp, _ = walk(rate_hz=120.0)
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz, "human-model"), KinematicOptions(clip="synthetic"))
+    _check(res, robot, f"synthetic/{name}")
+    assert res.report.unreachable_frames == 0
+    assert res.report.hand_error_p95_mm < 40
+    assert len(res.motion.footprints) == 6
+    # Eq. 2: the robot step length is the human's scaled by K
+    left = [f for f in res.motion.footprints if f.foot == "left"]
+    assert np.isclose(left[1].position[0] - left[0].position[0], res.report.k_scale * 0.25, atol=0.01)
+    # resampling option
+    res100 = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(rate_hz=100.0))
+    assert res100.motion.rate_hz == 100.0 and abs(res100.motion.duration_s - res.motion.duration_s) < 0.02
+
+
+# ------------------------------------------------------------------ real data
+
+CLIPS = {  # name: (file, first frame, last frame + 1): trimmed to stay fast
+    "salsa": ("dance/cmu_60_01_salsa.bvh", 0, 600),
+    "modern_dance": ("dance/cmu_05_02_modern_dance.amc", 600, 1123),
+    "functional_walk": ("forceplates/FunctionalWalk.c3d", 0, None),
+}
+
+
+@pytest.fixture(scope="module")
+def real_landmarks():
+    d = real_data_dir()
+    if d is None:
+        msg = "real mocap data not found (set RETARGET_DATA_DIR or provide ../shared/data)"
+        print(f"SKIP: {msg}")
+        pytest.skip(msg)
+    try:
+        from retarget_ros.human_skeleton import HumanLandmarks
+        from retarget_ros.importers import load_motion
+    except ImportError as exc:
+        print(f"SKIP: importers / human_skeleton not available: {exc}")
+        pytest.skip(str(exc))
+    out = {}
+    for name, (rel, a, b) in CLIPS.items():
+        path = d / rel
+        if not path.is_file():
+            continue
+        motion = load_motion(path)
+        lm = HumanLandmarks.from_motion(motion)
+        b = lm.frame_count if b is None else b
+        # actor ZMP: force-plate COP where loaded, else the pelvis ground projection (a stand-in
+        # for the simplified human model, enough for the kinematic checks)
+        zmp = lm.positions["pelvis"][:, :2].copy()
+        if motion.has_force_plates:
+            cop = motion.net_cop()[:, :2]
+            ok = np.all(np.isfinite(cop), axis=1)
+            zmp[ok] = cop[ok]
+        out[name] = (lm.slice(a, b), ZmpTrajectory(zmp[a:b], lm.rate_hz, "test-proxy"))
+    return out
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+@pytest.mark.parametrize("clip", list(CLIPS))
+def test_real_clip(real_landmarks, clip, robot_name):
+    if clip not in real_landmarks:
+        print(f"SKIP: {clip} not in the data folder")
+        pytest.skip(f"{clip} missing")
+    lm, zmp = real_landmarks[clip]
+    robot = RobotModel.load(robot_name)
+    res = map_kinematic(lm, robot, zmp, KinematicOptions(clip=clip))
+    _check(res, robot, f"{clip}/{robot_name}")
+    print(f"  hand error mean {res.report.hand_error_mean_mm:.1f} mm, p95 {res.report.hand_error_p95_mm:.1f} mm; "
+          f"velocity violations {res.report.velocity_limit_violations} {res.report.velocity_violations_by_joint}")
