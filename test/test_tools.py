@@ -451,12 +451,12 @@ def test_bad_bags_name_the_file(tmp_path):
     cases = {
         tmp_path / "missing": "not found",
         tmp_path / "emptydir": "no metadata.yaml",
-        tmp_path / "random.mcap": "corrupt or truncated MCAP",
-        tmp_path / "truncated.mcap": "corrupt or truncated MCAP",
+        tmp_path / "random.mcap": "corrupt MCAP",
+        tmp_path / "truncated.mcap": "truncated MCAP",
         tmp_path / "zero.mcap": "empty",
         tmp_path / "notes.txt": "not a bag",
-        trunc_dir: "corrupt or truncated MCAP",
-        sq: "sq",
+        trunc_dir: "truncated MCAP",
+        sq: "corrupt or truncated SQLite3",
         tmp_path / "nomsgs": "empty bag",
     }
     for path, problem in cases.items():
@@ -480,7 +480,7 @@ def test_bad_bags_name_the_file(tmp_path):
 def test_yaml_rendering_truncates_and_parses():
     from sensor_msgs.msg import JointState
 
-    from retarget_ros.tools.topic import message_to_yaml
+    from retarget_ros.tools.topic import get_field, message_to_yaml
 
     msg = JointState(name=[f"j{k}" for k in range(40)], position=[k * 0.5 for k in range(40)],
                      velocity=[float("nan"), float("inf"), -float("inf"), 1e-7])
@@ -493,3 +493,11 @@ def test_yaml_rendering_truncates_and_parses():
     assert doc["effort"] == []
     full = yaml.safe_load(message_to_yaml(msg, truncate=None))
     assert full["position"] == [k * 0.5 for k in range(40)] and len(full["name"]) == 40
+
+    frame = mocap_frame(3)
+    assert get_field(frame, "points.1.x") == -0.125 and get_field(frame, "plates[0].name") == "plate1"
+    assert yaml.safe_load(message_to_yaml(get_field(frame, "point_names"))) == ["LASI", "RASI", "C7"]
+    with pytest.raises(InputError, match="no 'nope'"):
+        get_field(frame, "header.nope")
+    with pytest.raises(InputError, match="out of range"):
+        get_field(frame, "points.7")
