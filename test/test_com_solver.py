@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from retarget_ros.com_solver import (ComSolverOverflowError, eq7_residual, pendulum_zmp, solve_com,
-                                     solve_com_recursive)
+from retarget_ros.com_solver import (
+    ComSolverOverflowError,
+    eq7_residual,
+    pendulum_zmp,
+    solve_com,
+    solve_com_recursive,
+)
 from retarget_ros.errors import InputError
 
 RATE = 100.0

@@ -8,7 +8,12 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic, sway_motion, validate_motion
+from retarget_ros.dynamic_mapping import (
+    DynamicOptions,
+    map_dynamic,
+    sway_motion,
+    validate_motion,
+)
 from retarget_ros.errors import InputError
 from retarget_ros.footprint import DOUBLE, FLIGHT, LEFT, RIGHT
 from retarget_ros.multibody_zmp import finite_difference_velocities, multibody_zmp
@@ -108,7 +113,7 @@ def test_signed_margin_matches_brute_force():
 
 
 def test_margin_simple_cases():
-    one = lambda x: np.array([x])  # noqa: E731
+    one = lambda x: np.array([x])
     lp, rp = np.array([[0, 0.1, 0]]), np.array([[0, -0.1, 0]])
     qi = np.array([[0, 0, 0, 1.0]])
     # double support, midpoint: margin = half the foot length (0.1) vs x edges, 0.12 to the y edges
@@ -154,6 +159,27 @@ def test_zmp_feedback_option_removes_model_error(g1):
     fb = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=True))
     assert fb.converged
     assert fb.zmp_rms_error_m < 0.5 * plain.zmp_rms_error_m
+
+
+def test_arm_swing_pendulum_error_and_feedback(talos):
+    """Swinging arms and torso: the pendulum ignores their angular momentum (paper mode tracks to
+    ~2 cm), the multibody-ZMP feedback removes most of that error."""
+    motion = sway_motion(talos, duration_s=6.0, rate_hz=RATE, frequency_hz=0.5)
+    t = motion.times
+    qj = motion.q_joints.copy()
+    for side, ph in (("left", 0.0), ("right", np.pi)):
+        ids = talos.arm_joint_ids[side]
+        qj[:, ids[0]] += 0.8 * np.sin(2 * np.pi * 1.0 * t + ph)
+        qj[:, ids[3]] += 0.5 * np.sin(2 * np.pi * 1.5 * t)
+    qj[:, talos.torso_joint_ids[0]] += 0.4 * np.sin(2 * np.pi * 0.7 * t)
+    motion.q_joints = np.clip(qj, talos.q_lower, talos.q_upper)
+    plain = map_dynamic(motion, talos)
+    fb = map_dynamic(motion, talos, DynamicOptions(zmp_feedback=True))
+    print(f"arms: paper {plain.zmp_rms_error_m * 1e3:.1f} mm, feedback {fb.zmp_rms_error_m * 1e3:.1f} mm")
+    assert plain.converged and fb.converged
+    assert plain.zmp_rms_error_m < 0.025
+    assert fb.zmp_rms_error_m < 0.4 * plain.zmp_rms_error_m
+    assert fb.zmp_in_support_fraction >= 0.99
 
 
 def test_non_convergence_is_a_status(g1):

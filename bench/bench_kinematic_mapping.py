@@ -1,0 +1,94 @@
+"""Offline kinematic mapping throughput (frames/s), per stage, per robot.
+
+Run: .venv/bin/python bench/bench_kinematic_mapping.py [--quick] [--repeat 2]
+
+Clips: a real dance at 120 Hz (CMU salsa, first 5 s; data dir from RETARGET_DATA_DIR else
+../shared/data) and the same dance downsampled to 30 Hz (KinematicOptions(rate_hz=30)); plus a
+synthetic 120 Hz walk (always available; fully reachable, so it shows the solver cost without
+the extra work unreachable poses cause). Best of --repeat runs. Frames/s count output frames.
+Prints BENCH_RESULT lines for bench/run_all.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "test"))
+
+from _bench import report  # noqa: E402
+
+from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic  # noqa: E402
+from retarget_ros.robot_model import RobotModel  # noqa: E402
+from retarget_ros.zmp_trajectory import ZmpTrajectory  # noqa: E402
+
+
+def data_dir() -> Path | None:
+    import os
+
+    for c in (os.environ.get("RETARGET_DATA_DIR"), HERE.parent.parent / "shared" / "data"):
+        if c and Path(c).is_dir():
+            return Path(c)
+    return None
+
+
+def clips(quick: bool):
+    from synthetic_human import walk
+
+    lm, zmp, _ = walk(rate_hz=120.0, steps=6)
+    out = [("synthetic_walk_120Hz", lm, ZmpTrajectory(zmp, 120.0), None)]
+    d = data_dir()
+    if d is None or not (d / "dance" / "cmu_60_01_salsa.bvh").is_file():
+        print("SKIP real dance: data folder not found (set RETARGET_DATA_DIR)")
+        return out
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    m = load_motion(d / "dance" / "cmu_60_01_salsa.bvh")
+    lm = HumanLandmarks.from_motion(m)
+    n = int((3.0 if quick else 5.0) * lm.rate_hz)  # the first 5 s (5.5-7.5 s is a deep squat no robot here reaches)
+    lm = lm.slice(0, min(n, lm.frame_count))
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2], lm.rate_hz, "pelvis-proxy")
+    out.append(("salsa_120Hz", lm, zmp, None))
+    out.append(("salsa_30Hz", lm, zmp, 30.0))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--robots", default="g1,talos")
+    a = ap.parse_args()
+    repeat = 1 if a.quick else a.repeat
+    print(f"{'clip':22s} {'robot':6s} {'frames':>6s} {'total f/s':>9s}  per stage (ms/frame)")
+    for name, lm, zmp, rate in clips(a.quick):
+        for rn in a.robots.split(","):
+            robot = RobotModel.load(rn)
+            best = None
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                res = map_kinematic(lm, robot, zmp, KinematicOptions(rate_hz=rate, clip=name))
+                dt = time.perf_counter() - t0
+                if best is None or dt < best[0]:
+                    best = (dt, res)
+            dt, res = best
+            n = res.motion.frame_count
+            stages = "  ".join(f"{k} {1000 * v / n:.3f}" for k, v in res.report.timing_s.items())
+            print(f"{name:22s} {rn:6s} {n:6d} {n / dt:9.0f}  {stages}")
+            print(f"{'':29s} unreachable {res.report.unreachable_frames}, slide {1000 * res.report.stance_slide_max_m:.2f} mm, "
+                  f"vel viol {res.report.velocity_limit_violations}, hand err p95 {res.report.hand_error_p95_mm:.1f} mm")
+            report(f"kinematic_mapping_{name}_{rn}_fps", n / dt, "frames/s",
+                   "; ".join(f"{k}={1000 * v / n:.3f}ms/f" for k, v in res.report.timing_s.items()))
+    print(f"numpy {np.__version__}")
+
+
+if __name__ == "__main__":
+    main()

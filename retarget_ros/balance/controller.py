@@ -1,0 +1,318 @@
+"""Online balance controller (paper Sec. V): pelvis-ZMP + pelvis orientation PI + foot impedance.
+
+Per control tick :meth:`BalanceController.update` takes the desired frame of the stable
+RobotMotion at time ``t`` (linear interpolation of the clip; quaternions nlerp; support code of
+the frame at or before t), the measurement (a :class:`retarget_ros.sim.SimState` or anything with
+the same attributes: ``q_joints``, ``imu_quat``, ``feet`` {foot: FootWrench or (force, torque)},
+``zmp``), and returns the joint position command (``joint_names`` order) and a debug dict.
+``debug['joint_velocity_cmd']`` is the motion's joint velocity at t (feed-forward for the PD:
+pass it to ``SimRobot.step``; without it a PD with damping kv lags the clip by about kv/kp).
+
+* pelvis-ZMP (Eq. 13) shifts the pelvis xy target, see :mod:`.pelvis_zmp`;
+* orientation PI (Eq. 14) replaces the pelvis roll/pitch target, see :mod:`.orientation_pi`;
+* foot impedance shifts each foot target up/down (and optionally rolls/pitches it),
+  see :mod:`.foot_impedance`;
+* the corrected pelvis and foot targets become leg joint angles through
+  :func:`retarget_ros.lower_body.leg_ik` (warm-started from the last command, few iterations);
+  the upper body (and every non-leg joint) comes from the motion.
+
+Measured pelvis position (for e_q): estimated like a real robot would, from the joint encoders
+and the IMU: pelvis = planned sole position of each loaded foot - R_imu * (sole position in the
+pelvis frame by forward kinematics), averaged with the normal forces as weights (``pelvis_source:
+kinematic``); ``ground_truth`` uses ``measurement.pelvis_position`` instead.
+With every controller disabled the command is the motion's own joint angles (open loop).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+from ..lower_body import leg_ik
+from ..support_polygon import support_polygon
+from .foot_impedance import FootImpedance, desired_normal_forces
+from .orientation_pi import OrientationPI, matrix_to_rpy, quat_xyzw_to_rpy, rpy_to_matrix
+from .pelvis_zmp import PelvisZmpController
+
+FEET = ("left", "right")
+GRAVITY = 9.81
+CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")
+
+DEFAULT_GAINS: dict = {
+    "pelvis_zmp": {"kp": [2.0, 2.0], "kq": [4.0, 4.0], "zmp_sign": 1.0, "zmp_filter_tau": 0.1,
+                   "max_offset": 0.05, "max_speed": 0.3, "edge_margin": 0.005,
+                   "edge_action": "freeze"},
+    "orientation": {"kP": [0.3, 0.3], "kI": [2.0, 2.0], "max_integral": 0.1, "max_correction": 0.15},
+    "foot_impedance": {"mass": 10.0, "damping": 1500.0, "stiffness": 30000.0, "max_offset": 0.02,
+                       "rotational": False, "rot_inertia": 0.5, "rot_damping": 30.0, "rot_stiffness": 300.0,
+                       "max_angle": 0.1, "landing_window_s": 0.3},
+    "ik_iterations": 3,
+    "pelvis_source": "kinematic",
+    "contact_threshold_N": 5.0,
+}
+
+
+def _merge(into: dict, new: dict | None) -> dict:
+    out = dict(into)
+    for k, v in (new or {}).items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_gains(path=None, node_name: str | None = None) -> dict:
+    """Gains from a ROS param file (``/**: ros__parameters: balance: {...}``; default
+    config/controllers/default.yaml) merged over DEFAULT_GAINS. Also returns ``enabled``."""
+    from ..config import config_dir, load_ros_params
+
+    p = load_ros_params(path or (config_dir() / "controllers" / "default.yaml"), node_name)
+    return _merge(DEFAULT_GAINS, p.get("balance", {}))
+
+
+def _R(q) -> np.ndarray:
+    """xyzw (normalised) -> 3x3."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _nlerp(a, b, s):
+    if np.dot(a, b) < 0:
+        b = -b
+    q = (1 - s) * a + s * b
+    return q / np.linalg.norm(q)
+
+
+class DesiredFrame:
+    __slots__ = ("q_joints", "v_joints", "pelvis_position", "pelvis_quat", "pelvis_velocity", "foot_position", "foot_quat",
+                 "support", "zmp", "frame")
+
+
+class BalanceController:
+    """``BalanceController(robot, motion, gains=None, enabled=None)``.
+
+    ``gains``: dict like DEFAULT_GAINS (partial dicts merge over the defaults; may contain an
+    ``enabled`` map too). ``enabled``: {'pelvis_zmp': bool, 'orientation': bool,
+    'foot_impedance': bool} (default all True).
+    """
+
+    def __init__(self, robot, motion, gains: dict | None = None, enabled: dict | None = None):
+        self.robot = robot
+        self.motion = motion
+        self.gains = _merge(DEFAULT_GAINS, gains)
+        en = {c: True for c in CONTROLLERS}
+        en.update(self.gains.get("enabled", {}) or {})
+        en.update(enabled or {})
+        self.enabled = {c: bool(en[c]) for c in CONTROLLERS}
+        if list(motion.joint_names) != list(robot.joint_names):
+            # reorder motion columns to the robot's joint order
+            idx = [list(motion.joint_names).index(j) for j in robot.joint_names]
+            self._qj = np.asarray(motion.q_joints)[:, idx]
+        else:
+            self._qj = np.asarray(motion.q_joints, float)
+        self.rate = float(motion.rate_hz)
+        self.T = motion.frame_count
+        self._pel = np.asarray(motion.pelvis_position, float)
+        self._pel_v = np.gradient(self._pel, 1.0 / self.rate, axis=0) if self.T > 1 else np.zeros_like(self._pel)
+        self._qj_v = np.gradient(self._qj, 1.0 / self.rate, axis=0) if self.T > 1 else np.zeros_like(self._qj)
+        self._pq = np.asarray(motion.pelvis_quat, float)
+        self._fp = {"left": np.asarray(motion.left_foot_position, float), "right": np.asarray(motion.right_foot_position, float)}
+        self._fq = {"left": np.asarray(motion.left_foot_quat, float), "right": np.asarray(motion.right_foot_quat, float)}
+        self._zmp = np.asarray(motion.zmp_desired.xy, float)
+        self._sup = np.asarray(motion.support)
+        self.leg_idx = {f: np.asarray(robot.leg_joint_ids[f], int) for f in FEET}
+        self.chains = {f: robot.leg_chain(f) for f in FEET}
+        self.weight = float(robot.mass) * GRAVITY
+        g = self.gains
+        self.pelvis_zmp = PelvisZmpController(**g["pelvis_zmp"])
+        self.orientation = OrientationPI(**g["orientation"])
+        self.foot_impedance = FootImpedance(**g["foot_impedance"])
+        self.ik_iterations = int(g["ik_iterations"])
+        self.pelvis_source = str(g["pelvis_source"])
+        self.contact_threshold = max(float(g["contact_threshold_N"]), 0.02 * self.weight)
+        self.landing_window = float(g["foot_impedance"].get("landing_window_s", 0.3))
+        self.edge_margin = float(g["pelvis_zmp"].get("edge_margin", 0.005))
+        self.edge_action = str(g["pelvis_zmp"].get("edge_action", "freeze"))  # freeze | zmp_off
+        self.reset()
+
+    def reset(self) -> None:
+        self.pelvis_zmp.reset()
+        self.orientation.reset()
+        self.foot_impedance.reset()
+        self._t_last: float | None = None
+        self._q_leg = {f: self._qj[0, self.leg_idx[f]].copy() for f in FEET}
+        self._hulls: dict = {}
+        self._down_since = {f: None for f in FEET}
+        self._t_first: float | None = None  # feet down at the first tick are not 'landing'
+
+    # ------------------------------------------------------------------ desired frame
+
+    def desired(self, t: float) -> DesiredFrame:
+        """The motion's frame at time t (s from the clip start), clamped to the clip."""
+        x = float(np.clip(t * self.rate, 0.0, self.T - 1))
+        i = int(np.floor(x))
+        j = min(i + 1, self.T - 1)
+        s = x - i
+        d = DesiredFrame()
+        d.frame = i
+        d.q_joints = (1 - s) * self._qj[i] + s * self._qj[j]
+        inside = 0.0 <= t * self.rate <= self.T - 1
+        d.v_joints = ((1 - s) * self._qj_v[i] + s * self._qj_v[j]) if inside else np.zeros_like(d.q_joints)
+        d.pelvis_position = (1 - s) * self._pel[i] + s * self._pel[j]
+        d.pelvis_velocity = (1 - s) * self._pel_v[i] + s * self._pel_v[j]
+        d.pelvis_quat = _nlerp(self._pq[i], self._pq[j], s)
+        d.foot_position = {f: (1 - s) * self._fp[f][i] + s * self._fp[f][j] for f in FEET}
+        d.foot_quat = {f: _nlerp(self._fq[f][i], self._fq[f][j], s) for f in FEET}
+        d.zmp = (1 - s) * self._zmp[i] + s * self._zmp[j]
+        d.support = int(self._sup[i])
+        return d
+
+    # ------------------------------------------------------------------ measurement helpers
+
+    @staticmethod
+    def _foot_force_torque(meas, foot):
+        w = meas.feet[foot]
+        if hasattr(w, "force"):
+            return np.asarray(w.force, float), np.asarray(w.torque_sole if hasattr(w, "torque_sole") else w.torque, float)
+        return np.asarray(w[0], float), np.asarray(w[1], float)
+
+    def estimate_pelvis(self, meas, des: DesiredFrame, forces: dict) -> np.ndarray:
+        """Pelvis position from the loaded feet (planned sole positions), joints and IMU."""
+        if self.pelvis_source == "ground_truth" and getattr(meas, "pelvis_position", None) is not None:
+            return np.asarray(meas.pelvis_position, float)
+        qi = np.asarray(meas.imu_quat, float)
+        R = _R(qi / np.sqrt(qi @ qi))
+        qj = np.asarray(meas.q_joints, float)
+        acc = np.zeros(3)
+        wsum = 0.0
+        for f in FEET:
+            w = forces[f]
+            if w <= self.contact_threshold:
+                continue
+            ch = self.chains[f]
+            ch.fk(qj[self.leg_idx[f]])
+            p_sole, _ = ch.pose("sole")
+            acc += w * (des.foot_position[f] - R @ p_sole)
+            wsum += w
+        if wsum <= 0.0:
+            return des.pelvis_position.copy()  # flight: no estimate, no feedback
+        return acc / wsum
+
+    def zmp_margin(self, frame: int, p) -> float:
+        """Inside: distance (m) of ``p`` to the nearest edge of the planned support polygon of
+        ``frame``; outside: negative (a lower bound of minus the distance). Hulls are cached by
+        support code and (rounded) foot poses."""
+        key = (int(self._sup[frame]),) + tuple(np.round(np.concatenate(
+            [self._fp["left"][frame], self._fq["left"][frame], self._fp["right"][frame], self._fq["right"][frame]]), 4))
+        hull = self._hulls.get(key)
+        if hull is None:
+            V = support_polygon(self._fp["left"][frame], self._fq["left"][frame], self._fp["right"][frame],
+                                self._fq["right"][frame], int(self._sup[frame]), self.robot.foot_length, self.robot.foot_width)
+            if len(V) >= 3:
+                e = np.roll(V, -1, axis=0) - V
+                n = np.stack([-e[:, 1], e[:, 0]], axis=1)  # inward normals of a CCW polygon
+                n /= np.linalg.norm(n, axis=1, keepdims=True)
+                hull = (V, n)
+            else:
+                hull = (V, None)
+            if len(self._hulls) > 4096:
+                self._hulls.clear()
+            self._hulls[key] = hull
+        V, n = hull
+        if n is None:
+            return -np.inf
+        return float(np.min(np.einsum("ij,ij->i", n, np.asarray(p, float)[None, :2] - V)))
+
+    # ------------------------------------------------------------------ tick
+
+    def update(self, t: float, meas, dt: float | None = None):
+        """One control tick at time ``t`` (s): returns (joint_position_cmd, debug)."""
+        if dt is None:
+            dt = (t - self._t_last) if self._t_last is not None and t > self._t_last else 1.0 / 500.0
+        self._t_last = t
+        if self._t_first is None:
+            self._t_first = t
+        des = self.desired(t)
+        q_cmd = des.q_joints.copy()
+        forces = {}
+        torques = {}
+        for f in FEET:
+            F, tau = self._foot_force_torque(meas, f)
+            forces[f] = float(F[2])
+            torques[f] = tau
+        zmp_meas = np.asarray(meas.zmp, float) if getattr(meas, "zmp", None) is not None else np.full(2, np.nan)
+        dbg = {"t": t, "frame": des.frame, "support": des.support, "zmp_desired": des.zmp.copy(), "zmp_measured": zmp_meas.copy()}
+
+        any_on = any(self.enabled.values())
+        pelvis_meas = self.estimate_pelvis(meas, des, forces) if (self.enabled["pelvis_zmp"] or any_on) else des.pelvis_position
+        dbg["pelvis_desired"] = des.pelvis_position.copy()
+        dbg["pelvis_measured"] = np.asarray(pelvis_meas, float).copy()
+        dbg["pelvis_error"] = des.pelvis_position - pelvis_meas
+
+        pel_cmd = des.pelvis_position.copy()
+        if self.enabled["pelvis_zmp"] and des.support != FLIGHT:
+            # near the support boundary the measured ZMP saturates (the robot starts to tip or rock
+            # from foot to foot), the linear ZMP model fails and integrating would pump the rocking:
+            # the offset is held (edge_action 'freeze') or the ZMP term alone is dropped ('zmp_off')
+            zm = zmp_meas
+            if self.edge_margin > 0 and np.all(np.isfinite(zmp_meas)):
+                marg = self.zmp_margin(des.frame, zmp_meas)
+                dbg["zmp_margin"] = marg
+                if marg < self.edge_margin:
+                    zm = None
+                    self.pelvis_zmp.zmp_filtered = None  # restart the filters when back inside
+            if zm is None and self.edge_action == "freeze":
+                pel_cmd[:2] = des.pelvis_position[:2] + self.pelvis_zmp.offset  # hold the offset while tipping
+                dbg["pelvis_zmp"] = dict(self.pelvis_zmp.last, offset=self.pelvis_zmp.offset.copy(), gated=True)
+            else:
+                pel_cmd[:2] = self.pelvis_zmp.update(dt, des.zmp, np.full(2, np.nan) if zm is None else zm,
+                                                     des.pelvis_position[:2], pelvis_meas[:2], des.pelvis_velocity[:2])
+                dbg["pelvis_zmp"] = dict(self.pelvis_zmp.last, gated=zm is None)
+        elif self.enabled["pelvis_zmp"]:
+            pel_cmd[:2] += self.pelvis_zmp.offset
+        R_des = _R(des.pelvis_quat)
+        rpy_d = matrix_to_rpy(R_des)
+        R_cmd = R_des
+        if self.enabled["orientation"]:
+            rpy_m = quat_xyzw_to_rpy(meas.imu_quat)
+            rp_ref = self.orientation.update(dt, rpy_d[:2], rpy_m[:2])
+            R_cmd = rpy_to_matrix([rp_ref[0], rp_ref[1], rpy_d[2]])
+            dbg["orientation"] = dict(self.orientation.last, measured=rpy_m[:2].copy(), desired=rpy_d[:2].copy())
+        foot_pos = {f: des.foot_position[f].copy() for f in FEET}
+        foot_R = {f: _R(des.foot_quat[f]) for f in FEET}
+        if self.enabled["foot_impedance"]:
+            fd = desired_normal_forces(self.weight, des.support, des.zmp, foot_pos["left"], foot_pos["right"])
+            # landing control only: the force error drives a foot while it is planned in swing and
+            # for landing_window_s after its planned touch-down; then the offset is held through
+            # the stance (in stance, force-difference feedback tilts the body the wrong way)
+            active = {}
+            f_in = {}
+            for i, f in enumerate(FEET):
+                planned_down = bool(des.support & (LEFT if f == "left" else RIGHT))
+                if planned_down and self._down_since[f] is None:
+                    self._down_since[f] = t
+                elif not planned_down:
+                    self._down_since[f] = None
+                landing = planned_down and t - self._down_since[f] <= self.landing_window and self._down_since[f] > self._t_first
+                active[f] = (not planned_down) or landing
+                f_in[f] = forces[f] if active[f] else fd[f]
+            off = self.foot_impedance.update(dt, f_in, fd, torques, hold={f: not active[f] for f in FEET})
+            for f in FEET:
+                dz, dr, dp = off[f]
+                foot_pos[f][2] += dz
+                if dr or dp:
+                    foot_R[f] = foot_R[f] @ rpy_to_matrix([dr, dp, 0.0])
+            dbg["foot_impedance"] = {"offsets": off, "force_desired": fd, "force_measured": dict(forces), "active": active}
+
+        if any_on:
+            P = (pel_cmd, R_cmd)
+            for f in FEET:
+                self._q_leg[f] = leg_ik(self.robot, P, (foot_pos[f], foot_R[f]), f, self._q_leg[f],
+                                        max_iter=self.ik_iterations)
+                q_cmd[self.leg_idx[f]] = self._q_leg[f]
+        dbg["pelvis_command"] = pel_cmd
+        dbg["joint_velocity_cmd"] = des.v_joints
+        return q_cmd, dbg

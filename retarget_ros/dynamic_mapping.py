@@ -1,0 +1,718 @@
+"""Dynamic mapping (paper Sec. IV, Fig. 4): move the pelvis in x, y so the motion realises the ZMP.
+
+Fixed from the kinematic mapping: upper-body joints, both sole trajectories, pelvis orientation
+and pelvis height. Free: pelvis x, y per frame and the 12 leg joints (legs follow the pelvis with
+the feet fixed).
+
+Iteration k (Fig. 4):
+
+1. CoM z(t) of the current motion (z'' by second differences);
+2. CoM x, y from the desired ZMP by the pendulum BVP (com_solver.solve_com, steady padding);
+3. per frame, Choi et al.'s kinematic resolution with embedded motion: with the sole errors
+   e_l (6,) and leg Jacobians J_l (6x6), the legs follow a pelvis shift d (2,) as
+   dq_l = J_l^-1 (e_l - J_l,b d), so the CoM moves by J_emb d + sum_l J_c,l J_l^-1 e_l with the
+   2x2 embedded CoM Jacobian ``J_emb = J_c,b - sum_l J_c,l J_l^-1 J_l,b`` (J_c: pinocchio's CoM
+   Jacobian, J_l,b: the sole Jacobian w.r.t. the pelvis x, y translation). One (or
+   ``newton_steps``) Newton step(s) d = J_emb^-1 (c_des - c - sum_l J_c,l J_l^-1 e_l), all frames
+   batched: pinocchio per frame, the small linear algebra vectorised over frames;
+4. pelvis change of iteration k: ``pelvis_change_m[k] = mean_t |d_t|`` (metres, the clip's
+   summed pelvis xy change divided by the frame count); converged when below ``epsilon_m``.
+
+Optional (``zmp_feedback=True``, not in the paper): after each iteration the multibody ZMP of the
+motion is computed and the ZMP fed to the pendulum solver is corrected by the multibody error
+(p_in += p_des - p_multibody), which removes the pendulum-model error (angular momentum of the
+limbs, leg mass) from the result.
+
+Feet: by default (``foot_targets='fk'``) the soles the input's joint angles actually give are
+kept, so a kinematic leg-IK miss is not "repaired" by dragging the legs; 'motion' tracks the
+motion's sole arrays instead.
+
+Infeasible frames (the paper assumes none): the pelvis step is limited so no hip-ankle distance
+exceeds ``reach_fraction`` of the stretched leg (the pelvis height is fixed), leg joints are kept
+inside their limits by an active set (a joint at a limit that the step pushes outward is locked
+and the step re-solved; a step stops where the next joint reaches its limit), and the pelvis step
+trades CoM error against sole error (``foot_priority``) where a locked leg cannot follow. In
+such frames the pendulum CoM is not met (``com_unreached_frames``, status
+'converged_reach_limited'); the pelvis correction is then smoothed around them
+(``smooth_constrained_s``) and the legs re-fitted, which removes the kinks (huge accelerations)
+the per-frame resolution leaves at constraint boundaries.
+
+Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
+``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
+
+Performance: per iteration one pass of pinocchio per frame (computeJointJacobians, CoM Jacobian,
+two sole Jacobians) with one reused Data; everything else is batched numpy over frames.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
+from .errors import InputError
+from .footprint import FLIGHT
+from .multibody_zmp import finite_difference_velocities, zmp_from_wrench
+from .robot_motion import RobotMotion
+from .support_polygon import fraction_inside, signed_margin
+from .zmp_trajectory import ZmpTrajectory
+
+MIN_FRAMES = 10
+ZMP_METHODS = ("projection", "nakaoka")
+
+
+@dataclass
+class DynamicOptions:
+    zmp_method: str = "projection"  # 'projection' (paper: motion.zmp_desired) | 'nakaoka' (baseline)
+    padding_s: float = 3.0  # steady padding at both ends for the CoM BVP
+    epsilon_m: float = 1e-4  # convergence: mean per-frame pelvis xy change in one iteration (m)
+    max_iterations: int = 20
+    newton_steps: int = 1  # Newton steps of the kinematic resolution per iteration
+    zmp_feedback: bool = False  # correct the pendulum input by the multibody ZMP error (not in the paper)
+    feedback_gain: float = 1.0
+    feedback_start_m: float = 2e-3  # feed back only once 95 % of the frames step the pelvis by less than this (m)
+    feedback_tol_m: float = 5e-4  # with feedback: also converged only when the mean ZMP correction is below this
+    feedback_max_m: float = 0.02  # per-frame cap on one ZMP correction
+    damping: float = 1e-8  # Tikhonov term (squared) on the 6x6 leg solves
+    max_step_m: float = 0.05  # per-frame cap on one Newton step of the pelvis
+    max_joint_step_rad: float = 0.3  # per-frame cap on one Newton step of any leg joint (scales the whole step)
+    # 'fk': keep the soles the input's joint angles actually give (robust when the kinematic leg IK
+    # missed its targets) | 'motion': track the motion's sole arrays
+    foot_targets: str = "fk"
+    foot_priority: float = 1e3  # sole residual vs CoM error weight in the pelvis step (matters only at joint limits)
+    smooth_constrained_s: float = 0.03  # Gaussian sigma (s) smoothing the pelvis correction around frames the legs could not follow (0: off)
+    reach_fraction: float = 0.99  # keep hip-ankle distance <= this x the stretched-leg length (pelvis xy limited)
+    clamp_joint_limits: bool = True
+    ground_z: float = 0.0
+    gravity: float = GRAVITY
+    zdd_min_fraction_g: float = 0.8  # CoM z'' is clipped to >= -0.8 g for the pendulum (Eq. 7 singular at -g)
+
+
+@dataclass
+class DynamicResult:
+    motion: RobotMotion
+    iterations: int
+    pelvis_change_m: list[float]
+    converged: bool
+    status: str  # 'converged' | 'converged_reach_limited' (iteration settled, legs too short in some frames) | 'max_iterations' | 'diverged'
+    zmp_min_margin_m: float  # multibody ZMP of the output vs the support polygon (min over supported frames)
+    zmp_in_support_fraction: float
+    zmp_rms_error_m: float  # multibody ZMP of the output vs the desired ZMP (supported frames, ZMP defined)
+    pelvis_rms_to_scaled_actor_m: float  # horizontal (xy) RMS distance to motion.actor_pelvis_scaled
+    timings_s: dict[str, float]
+    zmp_desired: ZmpTrajectory | None = None
+    com_desired: np.ndarray | None = None  # (T, 3) pendulum CoM target of the last iteration
+    com_error_max_m: float = float("nan")  # max_t |c_xy(output) - c_xy desired|
+    foot_error_max_m: float = float("nan")  # max sole position error of the output vs the foot targets
+    foot_rot_error_max_rad: float = float("nan")
+    foot_error_frames: int = 0  # frames where a sole is > 5 mm or > 0.05 rad off its target (legs at limits)
+    input_foot_error_max_m: float = float("nan")  # input joint angles vs the input's sole arrays (kinematic IK error)
+    joints_clamped: int = 0  # leg joint values clamped to limits in the last step
+    reach_limited_frames: int = 0  # frames whose pelvis step was limited by the leg reach in the last step
+    com_unreached_frames: int = 0  # frames whose output CoM xy is > 5 mm from the pendulum target
+    smoothed_frames: int = 0  # frames whose pelvis correction was smoothed (around unreached frames)
+    desired_zmp_min_margin_m: float = float("nan")
+    zmp_median_error_m: float = float("nan")  # median of the same error (robust to a jerky input's spikes)
+    input_zmp_rms_error_m: float = float("nan")  # multibody ZMP of the INPUT motion vs desired (before the mapping)
+    zmp_undefined_frames: int = 0  # supported frames whose output f_z < 5 % m g (ZMP undefined, excluded from RMS)
+    pendulum_zmp_rms_error_m: float = float("nan")  # Eq. 7 ZMP of the output CoM vs desired (model consistency)
+    messages: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        return (f"{self.status} after {self.iterations} iterations (pelvis change "
+                f"{', '.join(f'{c * 1e3:.3g}' for c in self.pelvis_change_m)} mm/frame); ZMP RMS to desired "
+                f"{self.zmp_rms_error_m * 1e3:.1f} mm, min margin {self.zmp_min_margin_m * 1e3:.1f} mm, "
+                f"inside {self.zmp_in_support_fraction * 100:.1f}%, pelvis RMS to scaled actor "
+                f"{self.pelvis_rms_to_scaled_actor_m * 1e3:.1f} mm, {self.timings_s.get('total', float('nan')):.3f} s")
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+def _first_bad_frame(arr: np.ndarray) -> int | None:
+    a = np.asarray(arr, float)
+    bad = ~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def validate_motion(motion: RobotMotion, robot) -> None:
+    """Raise InputError naming the problem: lengths, too few frames, non-finite values, joints."""
+    src = f"robot motion '{motion.clip}'" if motion.clip else "robot motion"
+    if not (np.isfinite(motion.rate_hz) and motion.rate_hz > 0):
+        raise InputError(f"rate_hz must be a positive number, got {motion.rate_hz}", src)
+    n = np.asarray(motion.q_joints).shape[0]
+    arrays = {"q_joints": motion.q_joints, "pelvis_position": motion.pelvis_position, "pelvis_quat": motion.pelvis_quat,
+              "left_foot_position": motion.left_foot_position, "left_foot_quat": motion.left_foot_quat,
+              "right_foot_position": motion.right_foot_position, "right_foot_quat": motion.right_foot_quat,
+              "support": motion.support, "zmp_desired": motion.zmp_desired.xy}
+    if motion.actor_pelvis_scaled is not None:
+        arrays["actor_pelvis_scaled"] = motion.actor_pelvis_scaled
+    widths = {"q_joints": len(motion.joint_names), "pelvis_position": 3, "pelvis_quat": 4, "left_foot_position": 3,
+              "left_foot_quat": 4, "right_foot_position": 3, "right_foot_quat": 4, "zmp_desired": 2,
+              "actor_pelvis_scaled": 3}
+    for name, arr in arrays.items():
+        a = np.asarray(arr)
+        if a.shape[0] != n:
+            raise InputError(f"{name} has {a.shape[0]} frames but q_joints has {n}", src)
+        if name in widths and (a.ndim != 2 or a.shape[1] != widths[name]):
+            raise InputError(f"{name} must be (frames, {widths[name]}), got {a.shape}", src)
+    if n < MIN_FRAMES:
+        raise InputError(f"too few frames: {n} (the dynamic mapping needs at least {MIN_FRAMES})", src)
+    for name, arr in arrays.items():
+        if name == "support":
+            continue
+        f = _first_bad_frame(arr)
+        if f is not None:
+            raise InputError(f"{name} is not finite (NaN or inf)", src, frame=f)
+    for name in ("pelvis_quat", "left_foot_quat", "right_foot_quat"):
+        norms = np.linalg.norm(np.asarray(arrays[name], float), axis=1)
+        if np.any(norms < 1e-6):
+            raise InputError(f"{name} is a zero quaternion", src, frame=int(np.argmax(norms < 1e-6)))
+    sup = np.asarray(motion.support)
+    if np.any((sup < 0) | (sup > 3)):
+        raise InputError("support codes must be 0..3 (flight, left, right, double)", src,
+                         frame=int(np.argmax((sup < 0) | (sup > 3))))
+    known = set(robot.joint_names)
+    unknown = [j for j in motion.joint_names if j not in known]
+    if unknown:
+        raise InputError(f"joint(s) not in robot '{robot.name}': {', '.join(unknown[:8])}"
+                         + (" ..." if len(unknown) > 8 else ""), src)
+    if len(set(motion.joint_names)) != len(motion.joint_names):
+        raise InputError("duplicate joint names", src)
+    missing_legs = [j for s in ("left", "right") for j in robot.leg_joint_names[s] if j not in motion.joint_names]
+    if missing_legs:
+        raise InputError(f"leg joint(s) missing from the motion: {', '.join(missing_legs)}", src)
+    if motion.robot and motion.robot != robot.name:
+        raise InputError(f"motion is for robot '{motion.robot}', not '{robot.name}'", src)
+
+
+# --------------------------------------------------------------------------------------------
+# Helpers
+# --------------------------------------------------------------------------------------------
+
+def full_configuration(motion: RobotMotion, robot) -> tuple[np.ndarray, np.ndarray]:
+    """(T, nq) pinocchio configurations of a motion and the model-joint index of each motion column."""
+    T = motion.frame_count
+    cols = np.array([robot.joint_index[j] for j in motion.joint_names], dtype=int)
+    q = np.tile(robot.q_initial(), (T, 1))
+    q[:, 0:3] = motion.pelvis_position
+    quat = np.asarray(motion.pelvis_quat, float)
+    q[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    q[:, 7 + cols] = motion.q_joints
+    return q, cols
+
+
+def desired_zmp(motion: RobotMotion, method: str) -> ZmpTrajectory:
+    if method == "projection":
+        return motion.zmp_desired
+    if method == "nakaoka":
+        from .zmp_mapping import nakaoka_zmp  # owned by the kinematic-mapping helper
+
+        z = nakaoka_zmp(motion.support, motion.footprints, motion.rate_hz)
+        return z if isinstance(z, ZmpTrajectory) else ZmpTrajectory(np.asarray(z, float), motion.rate_hz, "nakaoka")
+    raise InputError(f"unknown zmp_method '{method}' (known: {', '.join(ZMP_METHODS)})")
+
+
+class _Kinematics:
+    """Per-frame pinocchio evaluations with one reused Data; results in preallocated arrays."""
+
+    def __init__(self, robot, T: int):
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.fids = [robot.sole_frame_ids["left"], robot.sole_frame_ids["right"]]
+        self.leg_v = [robot.leg_joint_ids[s] + 6 for s in ("left", "right")]
+        self.cols = np.concatenate([np.arange(3)] + self.leg_v)  # base linear + 12 leg columns
+        nc = self.cols.size
+        self.com = np.empty((T, 3))
+        self.Jc = np.empty((T, 3, nc))
+        self.Jf = np.empty((2, T, 6, nc))
+        self.foot_pos = np.empty((2, T, 3))
+        self.foot_R = np.empty((2, T, 3, 3))
+        self.mass = float(robot.mass)
+        self.hip_fids = [robot.model.getFrameId(robot.hip_frames[s]) for s in ("left", "right")]
+        self.hip_pos = np.empty((2, T, 3))
+        # ankle centre (last leg joint) in the sole frame, and the stretched hip-ankle distance
+        d0 = self.model.createData()
+        pin.framesForwardKinematics(self.model, d0, pin.neutral(self.model))
+        self.ankle_in_sole, self.reach = [], []
+        for s, hf in zip(("left", "right"), self.hip_fids):
+            ank = d0.oMi[self.model.getJointId(robot.leg_joint_names[s][-1])].translation
+            sole = d0.oMf[robot.sole_frame_ids[s]]
+            self.ankle_in_sole.append(sole.rotation.T @ (ank - sole.translation))
+            self.reach.append(float(np.linalg.norm(d0.oMf[hf].translation - ank)))
+
+    def evaluate(self, q_all: np.ndarray) -> None:
+        model, data, cols = self.model, self.data, self.cols
+        fl, fr = self.fids
+        jcj, ufp, jcom, gfj = pin.computeJointJacobians, pin.updateFramePlacement, pin.jacobianCenterOfMass, pin.getFrameJacobian
+        LWA = pin.LOCAL_WORLD_ALIGNED
+        for t in range(q_all.shape[0]):
+            jcj(model, data, q_all[t])
+            self.Jc[t] = jcom(model, data, False)[:, cols]
+            self.com[t] = data.com[0]
+            for k, fid in enumerate((fl, fr)):
+                M = ufp(model, data, fid)
+                self.foot_pos[k, t] = M.translation
+                self.foot_R[k, t] = M.rotation
+                self.Jf[k, t] = gfj(model, data, fid, LWA)[:, cols]
+                self.hip_pos[k, t] = ufp(model, data, self.hip_fids[k]).translation
+
+    def centroidal(self, q_all: np.ndarray, rate_hz: float, feet: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CoM, centroidal momentum rate (linear, angular); with ``feet`` also the sole poses
+        (into foot_pos / foot_R) from the same forward kinematics."""
+        v, a = finite_difference_velocities(q_all, rate_hz)
+        T = q_all.shape[0]
+        com = np.empty((T, 3))
+        dl = np.empty((T, 3))
+        dk = np.empty((T, 3))
+        model, data = self.model, self.data
+        f = pin.computeCentroidalMomentumTimeVariation
+        for t in range(T):
+            f(model, data, q_all[t], v[t], a[t])
+            com[t] = data.com[0]
+            dh = data.dhg
+            dl[t] = dh.linear
+            dk[t] = dh.angular
+            if feet:
+                for k, fid in enumerate(self.fids):
+                    M = pin.updateFramePlacement(model, data, fid)
+                    self.foot_pos[k, t] = M.translation
+                    self.foot_R[k, t] = M.rotation
+        return com, dl, dk
+
+
+def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
+    """Solve J X = B per frame (T,6,6)\\(T,6,k) with a Tikhonov term (damping = lambda^2, scalar or (T,))."""
+    Jt = np.swapaxes(J, 1, 2)
+    H = Jt @ J + np.asarray(damping, float).reshape(-1, 1, 1) * np.eye(J.shape[2])
+    return np.linalg.solve(H, Jt @ B)
+
+
+def _foot_errors(kin: _Kinematics, target_pos, target_R) -> np.ndarray:
+    """(2, T, 6) [linear; angular] world-frame errors target - current of both soles."""
+    err = np.empty((2,) + target_pos.shape[1:2] + (6,))
+    for k in range(2):
+        err[k, :, :3] = target_pos[k] - kin.foot_pos[k]
+        Rerr = np.einsum("tij,tkj->tik", target_R[k], kin.foot_R[k])  # R_target R_current^T
+        err[k, :, 3:] = Rotation.from_matrix(Rerr).as_rotvec()
+    return err
+
+
+ROT_WEIGHT = 0.3  # m/rad: sole orientation error weight vs position in the (locked-joint) leg solves
+
+
+def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt):
+    """Leg responses A (T,6,2), foot corrections W (T,6) per leg and the pelvis step d (T,2).
+
+    ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit). Weighted,
+    damped least squares (position before orientation) so a locked joint costs orientation first.
+    """
+    J_emb = kin.Jc[:, :2, :3] @ base_xy_to_local  # (T,2,2): CoM w.r.t. pelvis xy, legs frozen
+    rhs = com_des[:, :2] - kin.com[:, :2]
+    wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])[None, :, None]
+    A, W, Rs, r0s = [], [], [], []
+    for k in range(2):
+        Jl = kin.Jf[k][:, :, leg_c[k]] * free[k][:, None, :]  # (T,6,6) sole w.r.t. its free leg joints
+        Jlb = kin.Jf[k][:, :, :3] @ base_xy_to_local  # (T,6,2) sole w.r.t. pelvis xy
+        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
+                           max(opt.damping, 1e-12) + 1e-3 * e2)
+        A.append(X[:, :, :2])
+        W.append(X[:, :, 2])
+        # sole residual after the step, r0 - R d (zero when the leg can follow: 6 free joints)
+        Rs.append(wt * (Jl @ A[k] - Jlb))
+        r0s.append(wt[..., 0] * (np.einsum("tij,tj->ti", Jl, W[k]) - err[k]))
+        Jcl = kin.Jc[:, :2, leg_c[k]]  # (T,2,6)
+        J_emb -= Jcl @ A[k]  # legs follow the pelvis with the soles fixed
+        rhs -= np.einsum("tij,tj->ti", Jcl, W[k])
+    # d = argmin |J_emb d - rhs|^2 + mu sum_k |r0_k - R_k d|^2: where a leg is locked at a limit
+    # (or singular) the pelvis gives up CoM tracking rather than dragging the sole
+    Jt = np.swapaxes(J_emb, 1, 2)
+    H = Jt @ J_emb + 1e-12 * np.eye(2)
+    g = np.einsum("tij,tj->ti", Jt, rhs)
+    for R, r0 in zip(Rs, r0s):
+        Rt = np.swapaxes(R, 1, 2)
+        H += opt.foot_priority * (Rt @ R)
+        g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
+    d = np.linalg.solve(H, g[:, :, None])[:, :, 0]
+    nd = np.linalg.norm(d, axis=1)
+    d *= np.minimum(1.0, opt.max_step_m / np.maximum(nd, 1e-300))[:, None]
+    return A, W, d
+
+
+def _reach_project(kin, d, target_pos, target_R, opt):
+    """Limit the pelvis step so |hip_xy + d - ankle_xy| <= r (stretched leg, fixed heights);
+    never tighter than the current distance (d = 0 always allowed). Returns (d, limited mask)."""
+    d_free = d.copy()
+    centres, radii = [], []
+    for k in range(2):
+        ankle = target_pos[k] + np.einsum("tij,j->ti", target_R[k], kin.ankle_in_sole[k])
+        c = ankle[:, :2] - kin.hip_pos[k][:, :2]
+        dz = kin.hip_pos[k][:, 2] - ankle[:, 2]
+        r = np.sqrt(np.maximum((opt.reach_fraction * kin.reach[k]) ** 2 - dz**2, 0.0))
+        centres.append(c)
+        radii.append(np.maximum(r, np.linalg.norm(c, axis=1)))
+    for _ in range(4):  # alternating projections onto the two discs
+        for c, r in zip(centres, radii):
+            v = d - c
+            nv = np.linalg.norm(v, axis=1)
+            d = c + v * np.minimum(1.0, r / np.maximum(nv, 1e-300))[:, None]
+    return d, np.linalg.norm(d - d_free, axis=1) > 1e-9
+
+
+def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c, all_leg_q, lo, hi, opt):
+    """One batched Newton step of the embedded-motion kinematic resolution (module doc, step 3),
+    joint-limit aware: leg joints that the step would push past a limit are locked and the step
+    re-solved. Updates q in place; returns the pelvis shifts d (T, 2), the number of leg values
+    still clamped and the (T,) mask of reach-limited frames."""
+    T = q.shape[0]
+    err = _foot_errors(kin, target_pos, target_R)
+    free = [np.ones((T, 6)) for _ in range(2)]
+    lo_k = [lo[6 * k:6 * k + 6] for k in range(2)]
+    hi_k = [hi[6 * k:6 * k + 6] for k in range(2)]
+    tol = 1e-6
+    for attempt in range(2):
+        A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt)
+        d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt)
+        dq = [(W[k] - np.einsum("tij,tj->ti", A[k], d)) * free[k] for k in range(2)]
+        if attempt == 0 and opt.clamp_joint_limits:
+            # active set: lock the joints that sit at a limit and are pushed further out
+            push = [((q[:, leg_q[k]] <= lo_k[k] + tol) & (dq[k] < 0)) | ((q[:, leg_q[k]] >= hi_k[k] - tol) & (dq[k] > 0))
+                    for k in range(2)]
+            if not (push[0].any() or push[1].any()):
+                break
+            free = [1.0 - p for p in push]
+    big = np.maximum(np.abs(dq[0]).max(axis=1), np.abs(dq[1]).max(axis=1))
+    sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
+    if opt.clamp_joint_limits:
+        # step until the first free joint reaches its limit (it is locked in the next iteration)
+        for k in range(2):
+            qk = q[:, leg_q[k]]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(dq[k] > 0, (hi_k[k] - qk) / dq[k], np.where(dq[k] < 0, (lo_k[k] - qk) / dq[k], np.inf))
+            room = np.where(room < 0, 0.0, room)  # already outside: no further move that way
+            sc = np.minimum(sc, room.min(axis=1))
+    d *= sc[:, None]
+    q[:, 0:2] += d
+    for k in range(2):
+        q[:, leg_q[k]] += sc[:, None] * dq[k]
+    clamped = 0
+    if opt.clamp_joint_limits:
+        legs = q[:, all_leg_q]
+        clipped = np.clip(legs, lo, hi)
+        clamped = int(np.sum(np.abs(clipped - legs) > 1e-9))
+        q[:, all_leg_q] = clipped
+    return d, clamped, reach_limited
+
+
+def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt) -> None:
+    """One damped, limit-aware Newton step of the legs alone (pelvis fixed) towards the soles."""
+    err = _foot_errors(kin, target_pos, target_R)
+    wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
+    for k in range(2):
+        lo_k, hi_k = lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6]
+        qk = q[:, leg_q[k]]
+        Jl = kin.Jf[k][:, :, leg_c[k]]
+        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        free = np.ones((q.shape[0], 6))
+        for _ in range(2):
+            dq = _batched_lstsq(wt[None, :, None] * Jl * free[:, None, :], (wt * err[k])[:, :, None],
+                                max(opt.damping, 1e-12) + 1e-3 * e2)[:, :, 0] * free
+            push = ((qk <= lo_k + 1e-6) & (dq < 0)) | ((qk >= hi_k - 1e-6) & (dq > 0))
+            if not push.any():
+                break
+            free = free * (1.0 - push)
+        big = np.abs(dq).max(axis=1)
+        sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
+        q[:, leg_q[k]] = np.clip(qk + sc[:, None] * dq, lo_k, hi_k)
+
+
+# --------------------------------------------------------------------------------------------
+# The mapping
+# --------------------------------------------------------------------------------------------
+
+def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = None) -> DynamicResult:
+    """Fig. 4 iteration; see the module doc. Non-convergence is a status, not an exception."""
+    opt = options or DynamicOptions()
+    if opt.zmp_method not in ZMP_METHODS:
+        raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
+    timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
+                                 "multibody_zmp": 0.0, "metrics": 0.0}
+    t_start = time.perf_counter()
+    validate_motion(motion, robot)
+    rate = float(motion.rate_hz)
+    T = motion.frame_count
+    zd = desired_zmp(motion, opt.zmp_method)
+    p_des = np.asarray(zd.xy, float)
+    if p_des.shape != (T, 2):
+        raise InputError(f"desired ZMP ({opt.zmp_method}) has shape {p_des.shape}, expected ({T}, 2)")
+    messages: list[str] = []
+    bad = ~np.isfinite(p_des).all(axis=1)
+    if bad.any():
+        flight = np.asarray(motion.support) == FLIGHT
+        if np.any(bad & ~flight) or bad.all():
+            raise InputError(f"desired ZMP ({opt.zmp_method}) is not finite in a supported frame",
+                             frame=int(np.argmax(bad & ~flight)))
+        idx = np.arange(T)
+        p_des = p_des.copy()
+        for k in range(2):
+            p_des[bad, k] = np.interp(idx[bad], idx[~bad], p_des[~bad, k])
+        messages.append(f"desired ZMP undefined in {int(bad.sum())} flight frames: interpolated for the pendulum")
+    if np.any(np.asarray(motion.support) == FLIGHT):
+        messages.append(f"{int(np.sum(np.asarray(motion.support) == FLIGHT))} flight frames: the ZMP is undefined there "
+                        "(pendulum target kept, excluded from margins)")
+
+    q, cols = full_configuration(motion, robot)
+    pelvis_in = q[:, 0:2].copy()
+    kin = _Kinematics(robot, T)
+    target_pos = np.stack([np.asarray(motion.left_foot_position, float), np.asarray(motion.right_foot_position, float)])
+    target_R = np.stack([Rotation.from_quat(motion.left_foot_quat).as_matrix(),
+                         Rotation.from_quat(motion.right_foot_quat).as_matrix()])
+    c_in, dl_in, dk_in = kin.centroidal(q, rate, feet=True)
+    p_in_mb = zmp_from_wrench(c_in, dl_in, dk_in, kin.mass, opt.gravity, opt.ground_z)
+    e_in = np.linalg.norm(p_in_mb - p_des, axis=1)
+    ok_in = (np.asarray(motion.support) != FLIGHT) & np.isfinite(e_in)
+    input_rms = float(np.sqrt(np.mean(e_in[ok_in] ** 2))) if ok_in.any() else float("nan")
+    input_ferr = _foot_errors(kin, target_pos, target_R)
+    input_foot_error = float(np.max(np.linalg.norm(input_ferr[:, :, :3], axis=2)))
+    if opt.foot_targets == "fk":
+        target_pos = kin.foot_pos.copy()
+        target_R = kin.foot_R.copy()
+    elif opt.foot_targets != "motion":
+        raise InputError(f"foot_targets must be 'motion' or 'fk', got '{opt.foot_targets}'")
+    if input_foot_error > 1e-3:
+        messages.append(f"the input's joint angles miss its sole arrays by up to {input_foot_error * 1e3:.1f} mm; "
+                        + ("the soles of the joint angles are kept" if opt.foot_targets == "fk"
+                           else "the dynamic mapping tracks the sole arrays"))
+    R_base = Rotation.from_quat(q[:, 3:7]).as_matrix()
+    Exy = np.eye(3)[:, :2]
+    base_xy_to_local = np.einsum("tji,jk->tik", R_base, Exy)  # (T,3,2): local base velocity of a world xy shift
+    leg_q = [robot.leg_joint_ids[s] + 7 for s in ("left", "right")]
+    leg_c = [np.arange(3, 9), np.arange(9, 15)]  # their columns in kin.cols
+    lo = np.concatenate([robot.q_lower[robot.leg_joint_ids[s]] for s in ("left", "right")])
+    hi = np.concatenate([robot.q_upper[robot.leg_joint_ids[s]] for s in ("left", "right")])
+    all_leg_q = np.concatenate(leg_q)
+    timings["setup"] += time.perf_counter() - t_start
+
+    p_in = p_des.copy()
+    changes: list[float] = []
+    status = "max_iterations"
+    com_des = None
+    clamped = 0
+    reach_limited = 0
+    reach_mask = np.zeros(T, bool)
+    it = 0
+    best = (np.inf, q.copy())
+    fb_active = opt.zmp_feedback
+    fb_rms_prev = np.inf
+    p_in_prev = p_in.copy()
+    for it in range(1, max(1, opt.max_iterations) + 1):
+        step_sum = np.zeros(T)
+        step_max = 0.0
+        try:
+            for s in range(max(1, opt.newton_steps)):
+                t0 = time.perf_counter()
+                kin.evaluate(q)
+                t1 = time.perf_counter()
+                timings["kinematics"] += t1 - t0
+                if s == 0:
+                    zdd = second_difference(kin.com[:, 2], rate)
+                    floor = -opt.zdd_min_fraction_g * opt.gravity
+                    n_clip = int(np.sum(zdd < floor))
+                    if n_clip:
+                        zdd = np.maximum(zdd, floor)
+                        if it == 1:
+                            messages.append(f"CoM z'' below {floor:.1f} m/s^2 in {n_clip} frames (jerky kinematic "
+                                            "motion): clipped there for the pendulum")
+                    sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity)
+                    com_des = sol.com
+                t2 = time.perf_counter()
+                timings["com_solver"] += t2 - t1
+                d, clamped, reach_mask = _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c,
+                                              all_leg_q, lo, hi, opt)
+                nd = np.linalg.norm(d, axis=1)
+                reach_limited = int(reach_mask.sum())
+                step_sum += nd
+                step_max = max(step_max, float(np.percentile(nd, 95)))
+                timings["resolution"] += time.perf_counter() - t2
+        except InputError as exc:  # e.g. a CoM height trajectory the pendulum cannot follow
+            status = "diverged"
+            q = best[1]
+            messages.append(f"iteration {it}: {exc}; returned the iteration with change {best[0]:.3g} m/frame")
+            break
+        change = float(np.mean(step_sum))
+        changes.append(change)
+        if not np.isfinite(change):
+            status = "diverged"
+            q = best[1]
+            messages.append(f"non-finite pelvis update in iteration {it}; returned the iteration with change {best[0]:.3g} m/frame")
+            break
+        if change <= best[0]:
+            best = (change, q.copy())
+        fb_change = 0.0
+        if fb_active:
+            fb_change = np.inf
+            # only once the kinematic resolution has settled: feeding back the ZMP of a half-resolved
+            # (per-frame step-capped, non-smooth) motion amplifies its accelerations
+            if step_max < opt.feedback_start_m:
+                t0 = time.perf_counter()
+                c_, dl, dk = kin.centroidal(q, rate)
+                p_mb = zmp_from_wrench(c_, dl, dk, kin.mass, opt.gravity, opt.ground_z)
+                timings["multibody_zmp"] += time.perf_counter() - t0
+                # frames where the pendulum CoM is met (not limited by reach): there the remaining
+                # error is the pendulum-model error the feedback is meant to remove
+                com_ok = np.linalg.norm(c_[:, :2] - com_des[:, :2], axis=1) < 2e-3
+                ok = np.isfinite(p_mb).all(axis=1) & (np.asarray(motion.support) != FLIGHT) & com_ok & ~reach_mask
+                e = p_des - p_mb
+                ne = np.linalg.norm(e, axis=1, keepdims=True)
+                e = e * np.minimum(1.0, opt.feedback_max_m / np.maximum(ne, 1e-300))
+                rms = float(np.sqrt(np.mean(np.sum(e[ok] ** 2, axis=1)))) if ok.any() else 0.0
+                if rms > fb_rms_prev:  # the correction made it worse: undo the last one and stop
+                    p_in = p_in_prev
+                    fb_active = False
+                    fb_change = 0.0
+                    messages.append(f"ZMP feedback stopped at iteration {it}: multibody RMS rose to {rms * 1e3:.2f} mm "
+                                    f"from {fb_rms_prev * 1e3:.2f} mm")
+                    continue
+                fb_rms_prev = rms
+                p_in_prev = p_in.copy()
+                delta = np.zeros_like(p_in)
+                delta[ok] = opt.feedback_gain * e[ok]
+                p_in = p_in + delta
+                fb_change = float(np.mean(np.linalg.norm(delta, axis=1)))
+        if change < opt.epsilon_m and fb_change < opt.feedback_tol_m:
+            status = "converged"
+            break
+        if it >= 4 and change > 10 * changes[0]:
+            status = "diverged"
+            q = best[1]
+            messages.append(f"pelvis change grew to {change:.3g} m/frame; returned the iteration with {best[0]:.3g}")
+            break
+
+    if status == "converged" and reach_limited:
+        status = "converged_reach_limited"
+        messages.append(f"the legs cannot reach the pendulum CoM in {reach_limited} frames with the pelvis height of the "
+                        "kinematic mapping: the ZMP is not realised there (lower the pelvis or change the ZMP)")
+
+    # ---- where the legs could not follow (reach, joint limits) the per-frame resolution leaves
+    # kinks in the pelvis path; smooth the pelvis correction around those frames and re-fit the legs
+    smoothed = 0
+    if opt.smooth_constrained_s > 0 and com_des is not None and status != "diverged":
+        t0 = time.perf_counter()
+        # CoM of the last evaluation (before the last, sub-millimetre step): unreached frames stand out
+        bad = np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > 2e-3
+        if bad.any() and not bad.all():
+            from scipy.ndimage import gaussian_filter1d
+
+            sigma = opt.smooth_constrained_s * rate
+            w = np.clip(gaussian_filter1d(bad.astype(float), sigma, mode="nearest") * 3.0, 0.0, 1.0)
+            delta = q[:, 0:2] - pelvis_in
+            delta_s = gaussian_filter1d(delta, sigma, axis=0, mode="nearest")
+            q[:, 0:2] = pelvis_in + (1 - w[:, None]) * delta + w[:, None] * delta_s
+            smoothed = int(np.sum(w > 1e-3))
+            for _ in range(3):
+                kin.evaluate(q)
+                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt)
+        timings["resolution"] += time.perf_counter() - t0
+
+    # ---- output and metrics
+    t0 = time.perf_counter()
+    com_out, dl, dk = kin.centroidal(q, rate, feet=True)
+    p_mb = zmp_from_wrench(com_out, dl, dk, kin.mass, opt.gravity, opt.ground_z)
+    timings["multibody_zmp"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ferr = _foot_errors(kin, target_pos, target_R)
+    q_joints = np.asarray(motion.q_joints, float).copy()
+    q_joints[:, :] = q[:, 7 + cols]
+    zmp_planned = ZmpTrajectory(p_mb, rate, "multibody", opt.ground_z)
+    sole_pos = [kin.foot_pos[k].copy() for k in range(2)]  # the output's actual soles
+    sole_quat = [Rotation.from_matrix(kin.foot_R[k]).as_quat() for k in range(2)]
+    feet = {}
+    if opt.foot_targets == "fk":
+        feet = {"left_foot_position": sole_pos[0], "left_foot_quat": sole_quat[0],
+                "right_foot_position": sole_pos[1], "right_foot_quat": sole_quat[1]}
+    out = replace(motion, q_joints=q_joints, pelvis_position=q[:, 0:3].copy(), com=com_out, zmp_planned=zmp_planned,
+                  zmp_desired=ZmpTrajectory(p_des.copy(), rate, zd.method or opt.zmp_method, zd.ground_z), **feet)
+    margin = signed_margin(p_mb, sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
+                           motion.support, robot.foot_length, robot.foot_width)
+    margin_des = signed_margin(p_des, sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
+                               motion.support, robot.foot_length, robot.foot_width)
+    supported = np.asarray(motion.support) != FLIGHT
+    e = np.linalg.norm(p_mb - p_des, axis=1)
+    ok = supported & np.isfinite(e)
+    rms = float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else float("nan")
+    p_pend = pendulum_zmp(com_out[:, :2], com_out[:, 2], rate, g=opt.gravity)
+    ep = np.linalg.norm(p_pend - p_des, axis=1)[1:-1]
+    okp = ok[1:-1] & np.isfinite(ep)
+    pend_rms = float(np.sqrt(np.mean(ep[okp] ** 2))) if okp.any() else float("nan")
+    if motion.actor_pelvis_scaled is not None:
+        dp = np.linalg.norm(q[:, :2] - np.asarray(motion.actor_pelvis_scaled, float)[:, :2], axis=1)
+        pel_rms = float(np.sqrt(np.mean(dp**2)))
+    else:
+        pel_rms = float("nan")
+    finite_margin = margin[np.isfinite(margin)]
+    res = DynamicResult(
+        motion=out, iterations=it, pelvis_change_m=changes, converged=status.startswith("converged"), status=status,
+        zmp_min_margin_m=float(finite_margin.min()) if finite_margin.size else float("nan"),
+        zmp_in_support_fraction=fraction_inside(margin), zmp_rms_error_m=rms,
+        pelvis_rms_to_scaled_actor_m=pel_rms, timings_s=timings, zmp_desired=zd, com_desired=com_des,
+        com_error_max_m=(float(np.max(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1)))
+                         if com_des is not None else float("nan")),
+        foot_error_max_m=float(np.max(np.linalg.norm(ferr[:, :, :3], axis=2))),
+        foot_rot_error_max_rad=float(np.max(np.linalg.norm(ferr[:, :, 3:], axis=2))),
+        foot_error_frames=int(np.sum((np.linalg.norm(ferr[:, :, :3], axis=2) > 5e-3).any(axis=0)
+                                     | (np.linalg.norm(ferr[:, :, 3:], axis=2) > 0.05).any(axis=0))),
+        joints_clamped=clamped, reach_limited_frames=reach_limited, smoothed_frames=smoothed, input_foot_error_max_m=input_foot_error,
+        com_unreached_frames=(int(np.sum(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1) > 5e-3))
+                              if com_des is not None else T),
+        pendulum_zmp_rms_error_m=pend_rms, input_zmp_rms_error_m=input_rms,
+        zmp_median_error_m=float(np.median(e[ok])) if ok.any() else float("nan"),
+        zmp_undefined_frames=int(np.sum(supported & ~np.isfinite(e))),
+        desired_zmp_min_margin_m=float(np.nanmin(margin_des)) if np.isfinite(margin_des).any() else float("nan"),
+        messages=messages)
+    timings["metrics"] += time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+    return res
+
+
+# --------------------------------------------------------------------------------------------
+# A synthetic clip (tests, benches, demos)
+# --------------------------------------------------------------------------------------------
+
+def sway_motion(robot, duration_s: float = 10.0, rate_hz: float = 100.0, amplitude: float = 0.6,
+                frequency_hz: float = 0.4, ramp_s: float = 1.0) -> RobotMotion:
+    """Double support on the initial pose's feet, the upper body and pelvis still (kinematic
+    input), the desired ZMP swaying along the line between the sole centres: offset from the
+    midpoint = ``amplitude`` x half the foot distance x sin(2 pi f t), ramped in and out."""
+    from .footprint import DOUBLE, Footprint
+
+    T = round(duration_s * rate_hz)
+    q0 = robot.q_initial()
+    pl, Rl = robot.sole_pose(q0, "left")
+    pr, Rr = robot.sole_pose(q0, "right")
+    t = np.arange(T) / rate_hz
+    ramp = np.clip(np.minimum(t, t[-1] - t) / max(ramp_s, 1e-9), 0.0, 1.0)
+    ramp = 0.5 - 0.5 * np.cos(np.pi * ramp)
+    s = amplitude * ramp * np.sin(2 * np.pi * frequency_hz * t)
+    mid = 0.5 * (pl[:2] + pr[:2])
+    half = 0.5 * (pl[:2] - pr[:2])
+    zmp = mid + s[:, None] * half
+    ql = Rotation.from_matrix(Rl).as_quat()
+    qr = Rotation.from_matrix(Rr).as_quat()
+    pelvis = np.tile(q0[:3], (T, 1))
+    actor = pelvis.copy()
+    actor[:, :2] += zmp - mid  # a plausible "scaled actor": pelvis over the ZMP
+    return RobotMotion(
+        robot=robot.name, rate_hz=rate_hz, joint_names=list(robot.joint_names), q_joints=np.tile(q0[7:], (T, 1)),
+        pelvis_position=pelvis, pelvis_quat=np.tile(q0[3:7], (T, 1)),
+        left_foot_position=np.tile(pl, (T, 1)), left_foot_quat=np.tile(ql, (T, 1)),
+        right_foot_position=np.tile(pr, (T, 1)), right_foot_quat=np.tile(qr, (T, 1)),
+        support=np.full(T, DOUBLE, np.int8), zmp_desired=ZmpTrajectory(zmp, rate_hz, "projection"),
+        footprints=[Footprint("left", 0, T - 1, pl, float(np.arctan2(Rl[1, 0], Rl[0, 0]))),
+                    Footprint("right", 0, T - 1, pr, float(np.arctan2(Rr[1, 0], Rr[0, 0])))],
+        actor_pelvis_scaled=actor, clip="synthetic-sway")

@@ -1,0 +1,371 @@
+"""Kinematic mapping (paper Sec. III): actor landmarks -> robot motion + desired ZMP.
+
+``map_kinematic(landmarks, robot, human_zmp, options) -> KinematicResult``
+
+Stages (timed in ``report.timing_s``):
+
+1. ``extract``: actor arrays from :class:`HumanLandmarks` (``positions``/``rotations`` dicts):
+   sole centres = mid heel-toe, foot rotations 'foot_l/r', pelvis, shoulders/elbows/wrists,
+   torso/head/hand rotations; zero-phase low-pass at ``options.filter_hz`` (8 Hz: mocap jitter
+   would become huge robot accelerations); optional resampling to ``options.rate_hz``.
+2. ``support``: support phases + actor footprints (support_phases.detect_support).
+3. ``lower``: Eqs. 2-5 and the leg IK (lower_body.map_lower_body).
+4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body).
+5. ``zmp``: desired ZMP by projection (Eq. 6 + cubic blends, zmp_mapping.project_zmp); the
+   Nakaoka baseline is computed too (``result.zmp_nakaoka``).
+6. ``verify``: whole-body FK of the result for the report (limits, slide, floor height).
+
+Actor leg length (for ``K = l_robot / l_human``): median hip-knee + median knee-ankle + median
+ankle height above that foot's floor level in stance (same "hip to sole" meaning as
+``RobotModel.leg_length``). Actor hip distance: median |hip_l - hip_r|.
+
+The report counts, never hides: joint position-limit violations (frame x joint entries), velocity
+violations (finite differences vs ``v_max``), unreachable leg-IK frames, frames where the pelvis
+was lowered for reach, spline clips, stance-foot slide and height above the floor, and the
+hand (wrist) position error vs the scaled actor target.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from .errors import InputError
+from .footprint import FEET, Footprint
+from .lower_body import HumanLowerBody, LowerBodyOptions, LowerBodyResult, map_lower_body
+from .robot_model import RobotModel
+from .robot_motion import RobotMotion
+from .support_phases import SupportOptions, SupportResult, detect_support
+from .upper_body_ik import HumanUpperBody, UpperBodyOptions, UpperBodyResult, map_upper_body
+from .zmp_mapping import nakaoka_zmp, project_zmp
+from .zmp_trajectory import ZmpTrajectory
+
+SIDE_SUFFIX = {"left": "_l", "right": "_r"}
+
+
+@dataclass
+class KinematicOptions:
+    support: SupportOptions = field(default_factory=SupportOptions)
+    lower: LowerBodyOptions = field(default_factory=LowerBodyOptions)
+    upper: UpperBodyOptions = field(default_factory=UpperBodyOptions)
+    zmp_blend_s: float = 0.2
+    zmp_clamp: bool = True
+    rate_hz: float | None = None  # resample the actor motion to this rate first (None: as is)
+    filter_hz: float | None = 8.0  # zero-phase low-pass (Butterworth, 2nd order) of the actor landmarks; None: off
+    verify: bool = True  # whole-body FK checks for the report
+    clip: str = ""
+
+
+@dataclass
+class KinematicReport:
+    frames: int = 0
+    rate_hz: float = 0.0
+    k_scale: float = 1.0
+    arm_ratio: float = 1.0
+    position_limit_violations: int = 0
+    velocity_limit_violations: int = 0
+    velocity_violations_by_joint: dict = field(default_factory=dict)
+    max_velocity_ratio: float = 0.0  # max |qdot| / v_max
+    unreachable_frames: int = 0
+    pelvis_lowered_frames: int = 0
+    pelvis_lowered_max_m: float = 0.0
+    spline_clipped: int = 0
+    spline_velocity_clamped: int = 0
+    swing_floor_clipped_frames: int = 0
+    foot_yaw_clamped_footprints: int = 0
+    foot_yaw_clamped_frames: int = 0
+    glide_frames: int = 0
+    pelvis_fixed_frames: int = 0
+    pelvis_fix_max_m: float = 0.0
+    pelvis_fix_max_rad: float = 0.0
+    stance_slide_max_m: float = 0.0
+    stance_height_max_m: float = 0.0
+    hand_error_mean_mm: float = 0.0
+    hand_error_p95_mm: float = 0.0
+    footprints: int = 0
+    double_support_fraction: float = 0.0
+    bridged_flight_frames: int = 0
+    notes: list = field(default_factory=list)
+    timing_s: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def summary(self) -> str:
+        t = sum(self.timing_s.values())
+        return (f"{self.frames} frames @ {self.rate_hz:g} Hz, K={self.k_scale:.3f}, arm ratio {self.arm_ratio:.3f}; "
+                f"pos-limit viol {self.position_limit_violations}, vel viol {self.velocity_limit_violations} "
+                f"(max {self.max_velocity_ratio:.2f} x v_max), unreachable {self.unreachable_frames}, "
+                f"pelvis lowered {self.pelvis_lowered_frames} (max {1000 * self.pelvis_lowered_max_m:.0f} mm), "
+                f"moved {self.pelvis_fixed_frames} (max {1000 * self.pelvis_fix_max_m:.0f} mm, {self.pelvis_fix_max_rad:.2f} rad), "
+                f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
+                f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
+                f"{self.footprints} footprints, DS {100 * self.double_support_fraction:.0f}%, "
+                f"{self.frames / t if t > 0 else float('nan'):.0f} frames/s")
+
+
+@dataclass
+class KinematicResult:
+    motion: RobotMotion
+    report: KinematicReport
+    support: SupportResult  # actor support phases and footprints
+    lower: LowerBodyResult
+    upper: UpperBodyResult
+    zmp_nakaoka: ZmpTrajectory
+    human_lower: HumanLowerBody
+    human_upper: HumanUpperBody
+    human_zmp: ZmpTrajectory  # at the motion rate
+
+
+# --------------------------------------------------------------------------------------------
+# Actor arrays
+# --------------------------------------------------------------------------------------------
+
+def _fill_nan(x: np.ndarray, name: str, source: str) -> np.ndarray:
+    """Linear interpolation over time of NaN frames (edges held)."""
+    x = np.asarray(x, float)
+    flat = x.reshape(len(x), -1)
+    ok = np.all(np.isfinite(flat), axis=1)
+    if ok.all():
+        return x
+    if not ok.any():
+        raise InputError(f"landmark '{name}' is missing in every frame", source)
+    t = np.arange(len(x))
+    out = flat.copy()
+    for j in range(flat.shape[1]):
+        out[~ok, j] = np.interp(t[~ok], t[ok], flat[ok, j])
+    return out.reshape(x.shape)
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    U, _, Vt = np.linalg.svd(R)
+    D = np.ones((len(R), 3))
+    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
+    return np.einsum("tij,tj,tjk->tik", U, D, Vt)
+
+
+def extract_actor(landmarks, source: str = "") -> tuple[HumanLowerBody, HumanUpperBody, float]:
+    """Actor lower/upper-body arrays from a HumanLandmarks-like object (positions, rotations, rate_hz)."""
+    P, Rm = landmarks.positions, landmarks.rotations
+    rate = float(landmarks.rate_hz)
+
+    def pos(name):
+        if name not in P:
+            raise InputError(f"landmark '{name}' not provided by the human model (have: {', '.join(sorted(P))})", source)
+        return _fill_nan(P[name], name, source)
+
+    def rot(name, required=True):
+        if name not in Rm:
+            if required:
+                raise InputError(f"rotation '{name}' not provided by the human model (have: {', '.join(sorted(Rm))})", source)
+            return None
+        return _orthonormalize(_fill_nan(Rm[name], name, source))
+
+    sole, foot_R = {}, {}
+    for f in FEET:
+        sfx = SIDE_SUFFIX[f]
+        sole[f] = 0.5 * (pos("heel" + sfx) + pos("toe" + sfx))
+        foot_R[f] = rot("foot" + sfx)
+    pelvis = pos("pelvis")
+    pelvis_R = rot("pelvis")
+    hips = {f: pos("hip" + SIDE_SUFFIX[f]) for f in FEET}
+    thigh = np.mean([np.median(np.linalg.norm(pos("knee" + SIDE_SUFFIX[f]) - hips[f], axis=1)) for f in FEET])
+    shank = np.mean([np.median(np.linalg.norm(pos("ankle" + SIDE_SUFFIX[f]) - pos("knee" + SIDE_SUFFIX[f]), axis=1)) for f in FEET])
+    # ankle height above the floor level of that foot (low percentile of the sole-centre height)
+    ankle_h = np.mean([np.median(pos("ankle" + SIDE_SUFFIX[f])[:, 2]) - np.percentile(sole[f][:, 2], 2.0) for f in FEET])
+    # ankle height in stance: use frames where the sole is near its floor level
+    ah = []
+    for f in FEET:
+        low = sole[f][:, 2] < np.percentile(sole[f][:, 2], 30.0)
+        ah.append(np.median(pos("ankle" + SIDE_SUFFIX[f])[low, 2] - np.percentile(sole[f][:, 2], 2.0)))
+    ankle_h = float(np.mean(ah)) if np.all(np.isfinite(ah)) else float(ankle_h)
+    leg_len = float(thigh + shank + max(ankle_h, 0.0))
+    hip_dist = float(np.median(np.linalg.norm(hips["left"] - hips["right"], axis=1)))
+    lower = HumanLowerBody(sole, foot_R, pelvis, pelvis_R, leg_len, hip_dist,
+                           {f: [pos("heel" + SIDE_SUFFIX[f]), pos("toe" + SIDE_SUFFIX[f])] for f in FEET})
+    upper = HumanUpperBody(
+        shoulder={s: pos("shoulder" + SIDE_SUFFIX[s]) for s in FEET},
+        elbow={s: pos("elbow" + SIDE_SUFFIX[s]) for s in FEET},
+        wrist={s: pos("wrist" + SIDE_SUFFIX[s]) for s in FEET},
+        hand_R={s: rot("hand" + SIDE_SUFFIX[s], required=False) for s in FEET},
+        pelvis_R=pelvis_R, torso_R=rot("torso"), head_R=rot("head", required=False))
+    return lower, upper, rate
+
+
+def _lowpass(x: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
+    from scipy.signal import butter, filtfilt
+
+    if x is None or len(x) < 16 or cutoff >= 0.45 * rate:
+        return x
+    b, a = butter(2, cutoff / (0.5 * rate))
+    flat = x.reshape(len(x), -1)
+    out = filtfilt(b, a, flat, axis=0, padlen=min(3 * max(len(a), len(b)), len(x) - 1))
+    return out.reshape(x.shape)
+
+
+def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
+    if R is None:
+        return None
+    return _orthonormalize(_lowpass(R, rate, cutoff))
+
+
+def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
+    """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
+    re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
+    P = lambda x: _lowpass(x, rate, cutoff)  # noqa: E731
+    Rr = lambda x: _lowpass_rot(x, rate, cutoff)  # noqa: E731
+    lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
+                        P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
+                        None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
+    up = HumanUpperBody({s: P(v) for s, v in upper.shoulder.items()}, {s: P(v) for s, v in upper.elbow.items()},
+                        {s: P(v) for s, v in upper.wrist.items()},
+                        None if upper.hand_R is None else {s: Rr(v) for s, v in upper.hand_R.items()},
+                        lo.pelvis_R, Rr(upper.torso_R), Rr(upper.head_R), upper.arm_length)
+    return lo, up
+
+
+def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+    flat = x.reshape(len(x), -1)
+    out = np.column_stack([np.interp(t_new, t_old, flat[:, j]) for j in range(flat.shape[1])])
+    return out.reshape((len(t_new),) + x.shape[1:])
+
+
+def _resample_rot(R: np.ndarray | None, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray | None:
+    if R is None:
+        return None
+    return Slerp(t_old, Rotation.from_matrix(R))(t_new).as_matrix()
+
+
+def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):
+    T = len(lower.pelvis_pos)
+    t_old = np.arange(T) / rate
+    t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
+    P = lambda x: _resample_pos(x, t_old, t_new)  # noqa: E731
+    Rr = lambda x: _resample_rot(x, t_old, t_new)  # noqa: E731
+    lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
+                        P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
+                        None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
+    up = HumanUpperBody({s: P(v) for s, v in upper.shoulder.items()}, {s: P(v) for s, v in upper.elbow.items()},
+                        {s: P(v) for s, v in upper.wrist.items()},
+                        None if upper.hand_R is None else {s: Rr(v) for s, v in upper.hand_R.items()},
+                        lo.pelvis_R, Rr(upper.torso_R), Rr(upper.head_R), upper.arm_length)
+    z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(2)])
+    return lo, up, z
+
+
+# --------------------------------------------------------------------------------------------
+# The mapping
+# --------------------------------------------------------------------------------------------
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    return Rotation.from_matrix(R).as_quat()  # xyzw
+
+
+def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.ndarray,
+                  options: KinematicOptions | None = None) -> KinematicResult:
+    """Map an actor motion onto ``robot`` (paper Sec. III). See the module docstring."""
+    o = options or KinematicOptions()
+    source = getattr(landmarks, "source", "") or o.clip
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    lower_h, upper_h, rate = extract_actor(landmarks, source)
+    if o.filter_hz:
+        lower_h, upper_h = filter_actor(lower_h, upper_h, rate, o.filter_hz)
+    T = len(lower_h.pelvis_pos)
+    zxy = human_zmp.xy if isinstance(human_zmp, ZmpTrajectory) else np.asarray(human_zmp, float)
+    if isinstance(human_zmp, ZmpTrajectory) and abs(human_zmp.rate_hz - rate) > 1e-6:
+        t_z = np.arange(human_zmp.frame_count) / human_zmp.rate_hz
+        t_m = np.arange(T) / rate
+        zxy = np.column_stack([np.interp(t_m, t_z, zxy[:, j], left=np.nan, right=np.nan) for j in range(2)])
+    if len(zxy) != T:
+        raise InputError(f"human ZMP has {len(zxy)} frames, the motion has {T}", source)
+    if o.rate_hz and abs(o.rate_hz - rate) > 1e-6:
+        lower_h, upper_h, zxy = resample_actor(lower_h, upper_h, zxy, rate, o.rate_hz)
+        rate = float(o.rate_hz)
+        T = len(lower_h.pelvis_pos)
+    timing["extract"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    sup = detect_support(lower_h.sole_pos, lower_h.foot_R, rate, o.support, source, lower_h.contact_points)
+    timing["support"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower)
+    timing["lower"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    up = map_upper_body(upper_h, robot, rate, o.upper)
+    timing["upper"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    zmp_d = project_zmp(zxy, sup.support, sup.footprints, low.footprints, rate, o.zmp_blend_s, o.zmp_clamp)
+    zmp_n = nakaoka_zmp(sup.support, low.footprints, rate)
+    timing["zmp"] = time.perf_counter() - t0
+
+    q = np.tile(robot.q_joints_initial(), (T, 1))
+    for f in FEET:
+        q[:, robot.leg_joint_ids[f]] = low.leg_q[f]
+    for g, ids in up.joint_ids.items():
+        q[:, ids] = up.q[g]
+    motion = RobotMotion(
+        robot=robot.name, rate_hz=rate, joint_names=list(robot.joint_names), q_joints=q,
+        pelvis_position=low.pelvis_pos, pelvis_quat=_quat(low.pelvis_R),
+        left_foot_position=low.foot_pos["left"], left_foot_quat=_quat(low.foot_R["left"]),
+        right_foot_position=low.foot_pos["right"], right_foot_quat=_quat(low.foot_R["right"]),
+        support=sup.support, zmp_desired=zmp_d, footprints=low.footprints,
+        actor_pelvis_scaled=low.pelvis_scaled, clip=o.clip or source)
+
+    rep = KinematicReport(frames=T, rate_hz=rate, k_scale=float(low.k[0]), arm_ratio=float(up.ratio))
+    t0 = time.perf_counter()
+    rep.position_limit_violations = int(np.count_nonzero(~robot.joints_within_limits(q)))
+    if T > 1:
+        qd = np.abs(np.diff(q, axis=0)) * rate
+        ratio = qd / robot.v_max
+        over = ratio > 1.0 + 1e-6
+        rep.velocity_limit_violations = int(over.sum())
+        rep.max_velocity_ratio = float(ratio.max())
+        rep.velocity_violations_by_joint = {robot.joint_names[j]: int(c) for j, c in enumerate(over.sum(axis=0)) if c}
+    unreach = np.zeros(T, bool)
+    for f in FEET:
+        unreach |= low.unreachable[f]
+    rep.unreachable_frames = int(unreach.sum())
+    rep.pelvis_lowered_frames = low.pelvis_lowered_frames
+    rep.pelvis_lowered_max_m = low.pelvis_lowered_max
+    rep.spline_clipped = up.spline_clipped
+    rep.spline_velocity_clamped = up.spline_velocity_clamped
+    rep.swing_floor_clipped_frames = low.swing_floor_clipped_frames
+    rep.foot_yaw_clamped_footprints = low.foot_yaw_clamped_footprints
+    rep.foot_yaw_clamped_frames = low.foot_yaw_clamped_frames
+    rep.glide_frames = sup.glide_frames
+    rep.pelvis_fixed_frames = low.pelvis_fixed_frames
+    rep.pelvis_fix_max_m = low.pelvis_fix_max
+    rep.pelvis_fix_max_rad = low.pelvis_fix_max_rot
+    err = np.concatenate([up.wrist_error[s] for s in up.wrist_error]) if up.wrist_error else np.zeros(1)
+    rep.hand_error_mean_mm = float(1000 * err.mean())
+    rep.hand_error_p95_mm = float(1000 * np.percentile(err, 95))
+    rep.footprints = len(low.footprints)
+    rep.double_support_fraction = float(np.mean(sup.support == 3))
+    rep.bridged_flight_frames = sup.bridged_frames
+    rep.notes = list(sup.notes)
+    if o.verify:
+        slide, height = stance_errors(robot, motion)
+        rep.stance_slide_max_m, rep.stance_height_max_m = slide, height
+    timing["verify"] = time.perf_counter() - t0
+    rep.timing_s = timing
+    return KinematicResult(motion, rep, sup, low, up, zmp_n, lower_h, upper_h, ZmpTrajectory(zxy, rate, "human"))
+
+
+def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float]:
+    """(max horizontal slide of a stance sole from its footprint, max |sole z| in stance), from
+    whole-body forward kinematics of the motion's joint angles and base."""
+    slide = height = 0.0
+    qf = motion.q_full_all()
+    for fp in motion.footprints:
+        for t in range(fp.start_frame, fp.end_frame + 1):
+            p, _ = robot.sole_pose(qf[t], fp.foot)
+            slide = max(slide, float(np.hypot(p[0] - fp.position[0], p[1] - fp.position[1])))
+            height = max(height, abs(float(p[2] - fp.position[2])))
+    return slide, height

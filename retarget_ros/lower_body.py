@@ -1,0 +1,654 @@
+"""Lower-body mapping (paper Sec. III-B, Eqs. 2-5) and the leg inverse kinematics.
+
+Scaling (``K = diag(kx, ky, kz)``, default ``kx = ky = kz = l_robot / l_human``, leg lengths as
+documented in robot_model / kinematic_mapping):
+
+* Eq. 2, feet: the swing foot position relative to the support foot (expressed in the support
+  foot's heading frame) is scaled by K, ``s_robot = K s_human``, with the hip-distance difference
+  accounted for laterally: ``s_y,robot = k_y (s_y,human - sgn w_human) + sgn w_robot`` (``sgn`` = +1
+  when the swing foot is the left one, ``w`` = hip distance). Robot footprints are chained the
+  same way (each new footprint from the other foot's footprint it was placed next to). The stance
+  foot is fixed at its footprint (no slip); in double support both feet are fixed. A swing goes
+  from footprint to footprint along a smoothstep base path plus the actor's (Eq. 2-scaled) deviation
+  from his own straight swing path, faded in/out over ``swing_fade`` of the swing: the robot foot
+  leaves and lands with zero velocity (feet continuous in position and velocity).
+* Eqs. 3-5, pelvis: ``r_x = k_x r_x,h``, ``r_y = k_y (r_y,h + sgn w_h/2) - sgn w_r/2`` (``sgn`` = +1
+  for the left support foot) in the support foot's heading frame, and
+  ``r_z = k_z (r_z,h - r_init,h) + r_init,r`` with ``r_init,h`` the (robust) maximum of the actor's
+  pelvis height and ``r_init,r`` the robot's initial pelvis height. In double support the mapped
+  pelvis relative to the previous and the next support foot are blended (smoothstep) over the phase.
+* Orientations of the pelvis and the swing foot are kept as they are (stance feet are flat with
+  the footprint heading), except that a foot's heading relative to the pelvis is limited to what
+  the robot's hip yaw joint allows (and ``max_foot_yaw``); limited footprints / swing frames are
+  counted (``foot_yaw_clamped_*``).
+
+Reach: where a leg would need more than ``max_reach_fraction`` of its stretched length the pelvis
+is lowered (smoothly) and the frames are counted (``pelvis_lowered_frames``). Where a STANCE foot
+is still not reachable (hip roll / ankle limits, wide or deep poses), the pelvis is moved in a
+smooth window by the offset (translation and, with ``pelvis_fix_rotation``, a small rotation) a
+joint pelvis+legs least-squares solve finds (``pelvis_fix``; frames and the largest offsets
+counted): the feet have priority over the pelvis, which the dynamic mapping
+re-plans anyway. Poses the IK still cannot reach are counted as unreachable, never silently clipped.
+
+Leg IK (:func:`leg_ik`): damped least squares on the 6-joint leg chain (its own small pinocchio
+model rooted at the pelvis) with warm start, joint limits enforced by projection; usually 1-3
+iterations per frame when warm-started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .footprint import FEET, Footprint
+from .robot_model import RobotModel, as_se3, rot_z
+
+# --------------------------------------------------------------------------------------------
+# Leg inverse kinematics
+# --------------------------------------------------------------------------------------------
+
+
+ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
+
+
+@dataclass
+class IKInfo:
+    position_error: float  # m
+    rotation_error: float  # rad
+    iterations: int
+    reachable: bool
+
+
+def _pose_error(chain, key, p_t, R_t, q):
+    chain.fk(q)
+    p, R = chain.pose(key)
+    e = np.empty(6)
+    e[:3] = p_t - p
+    e[3:] = pin.log3(R_t @ R.T)
+    return e
+
+
+def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   tol_pos: float, tol_rot: float, max_iter: int, damping: float):
+    """Levenberg-Marquardt for the full 6D pose of one frame of a chain (root-frame target),
+    projected on the joint limits. A step that does not lower the weighted error is rejected and
+    the damping raised, so unreachable targets end at the nearest reachable pose near the start
+    instead of wandering to far-away configurations."""
+    q = np.clip(np.asarray(q, float).copy(), lo, hi)
+    n = chain.n
+    eye = np.eye(n)
+    w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
+    e = _pose_error(chain, key, p_t, R_t, q)
+    cost = float(np.dot(w * e, w * e))
+    lam = 1e-4
+    it = 0
+    for it in range(max_iter):
+        ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if ep < tol_pos and er < tol_rot:
+            break
+        J = chain.jacobian(key) * w[:, None]
+        JtJ = J.T @ J
+        g = J.T @ (w * e)
+        accepted = False
+        for _ in range(4):
+            dq = np.linalg.solve(JtJ + (lam + damping) * eye, g)
+            step = np.max(np.abs(dq))
+            if step > 0.3:
+                dq *= 0.3 / step
+            q_new = np.clip(q + dq, lo, hi)
+            e_new = _pose_error(chain, key, p_t, R_t, q_new)
+            c_new = float(np.dot(w * e_new, w * e_new))
+            if c_new < cost:
+                improved = cost - c_new
+                q, e, cost = q_new, e_new, c_new
+                lam = max(lam / 3.0, 1e-7)
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted or improved < 1e-12:
+            break
+    chain.fk(q)
+    ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+    return q, ep, er, it
+
+
+def leg_ik(robot: RobotModel, pelvis_pose, foot_pose, foot: str, q_seed=None, *, tol_pos: float = 1e-4,
+           tol_rot: float = 1e-3, max_iter: int = 30, damping: float = 1e-8, return_info: bool = False):
+    """Leg joint angles (6,) in hip->ankle order putting the SOLE CENTRE of ``foot`` at ``foot_pose``
+    with the pelvis (base) at ``pelvis_pose``. Poses: (pos, R) tuples, pin.SE3 or 4x4 matrices.
+
+    ``q_seed``: leg angles to start from (warm start; default the initial pose). The result is
+    always inside the joint limits; ``return_info=True`` returns ``(q, IKInfo)`` whose ``reachable``
+    is False when the pose could not be met within tol (the caller counts these).
+    """
+    chain = robot.leg_chain(foot)
+    P = as_se3(pelvis_pose)
+    F = as_se3(foot_pose)
+    T = P.actInv(F)
+    home = robot.q_joints_initial()[chain.idx]
+    seed = home if q_seed is None else np.asarray(q_seed, float)
+    q, ep, er, it = _chain_pose_ik(chain, "sole", T.translation, T.rotation, seed, chain.q_lower, chain.q_upper,
+                                   tol_pos, tol_rot, max_iter, damping)
+    if (ep > 10 * tol_pos or er > 10 * tol_rot) and q_seed is not None:  # trapped: restart from home
+        q2, ep2, er2, it2 = _chain_pose_ik(chain, "sole", T.translation, T.rotation, home, chain.q_lower,
+                                           chain.q_upper, tol_pos, tol_rot, max_iter, damping)
+        if ep2 + ROT_WEIGHT * er2 < ep + ROT_WEIGHT * er:
+            q, ep, er, it = q2, ep2, er2, it + it2
+    if return_info:
+        return q, IKInfo(ep, er, it, bool(ep < 10 * tol_pos and er < 10 * tol_rot))
+    return q
+
+
+def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.ndarray, foot_pos: np.ndarray,
+                      foot_R: np.ndarray, foot: str, q_seed=None, *, tol_pos: float = 1e-4, tol_rot: float = 1e-3,
+                      max_iter: int = 30, warm_iter: int = 8, restart_pos: float = 0.005,
+                      restart_mask: np.ndarray | None = None):
+    """Leg IK over a trajectory (T frames), warm-started frame to frame.
+
+    Returns ``(q (T,6), position_error (T,), rotation_error (T,), reachable (T,) bool)``. A frame
+    whose position error stays above ``restart_pos`` is re-solved from the initial pose and from
+    the previous frame's angles (the best kept): this escapes traps such as a knee at its limit.
+    ``restart_mask`` (T,) limits restarts to some frames (the mapping: stance frames, where the
+    foot must be met; a swing foot prefers continuity).
+    """
+    chain = robot.leg_chain(foot)
+    Tn = len(pelvis_pos)
+    out = np.empty((Tn, chain.n))
+    ep = np.empty(Tn)
+    er = np.empty(Tn)
+    q = robot.q_joints_initial()[chain.idx] if q_seed is None else np.asarray(q_seed, float)
+    lo, hi = chain.q_lower, chain.q_upper
+    q_home = robot.q_joints_initial()[chain.idx]
+    for t in range(Tn):
+        Rp = pelvis_R[t]
+        p_t = Rp.T @ (foot_pos[t] - pelvis_pos[t])
+        R_t = Rp.T @ foot_R[t]
+        q_prev = q
+        q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot,
+                                            max_iter if t == 0 else warm_iter, 1e-8)
+        if ep[t] > 10 * tol_pos or er[t] > 10 * tol_rot:  # warm start not enough: full effort
+            q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
+            if ep[t] > restart_pos and (restart_mask is None or restart_mask[t]):  # trapped (e.g. knee at a limit): restart
+                q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
+                if ep2 + ROT_WEIGHT * er2 < ep[t] + ROT_WEIGHT * er[t]:
+                    q, ep[t], er[t] = q2, ep2, er2
+                # never worse than holding the previous frame's angles
+                _, ep3, er3, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_prev, lo, hi, tol_pos, tol_rot, 0, 1e-8)
+                if ep3 + ROT_WEIGHT * er3 < ep[t] + ROT_WEIGHT * er[t]:
+                    q, ep[t], er[t] = q_prev.copy(), ep3, er3
+        out[t] = q
+    reachable = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
+    return out, ep, er, reachable
+
+
+def leg_max_reach(robot: RobotModel, foot: str) -> float:
+    """Hip-centre to sole-centre distance with the leg stretched (all leg joints zero)."""
+    chain = robot.leg_chain(foot)
+    chain.fk(np.zeros(chain.n))
+    return float(np.linalg.norm(chain.position("sole") - chain.position("hip")))
+
+
+# --------------------------------------------------------------------------------------------
+# Eqs. 2-5
+# --------------------------------------------------------------------------------------------
+
+
+def smoothstep(s: np.ndarray) -> np.ndarray:
+    """Third-order blend 3s^2 - 2s^3 on [0, 1] (zero slope at both ends)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@dataclass
+class LowerBodyOptions:
+    k: tuple[float, float, float] | None = None  # (kx, ky, kz); None: l_robot / l_human for all
+    hip_correction: bool = True  # account for the hip-distance difference laterally
+    pelvis_max_percentile: float = 99.0  # r_init^human = this percentile of the pelvis height
+    max_reach_fraction: float = 0.97  # of the stretched hip->sole distance; pelvis lowered beyond
+    lowering_smooth_s: float = 0.3  # window for smoothing the pelvis lowering
+    swing_min_height: float = 0.0  # swing soles are kept at least this high (m above the floor)
+    swing_fade: float = 0.25  # fraction of the swing over which the actor's path shape fades in/out
+    max_foot_yaw: float = 1.2  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint
+    foot_yaw_margin: float = 0.1  # rad kept from the yaw joint's limits
+    pelvis_fix: bool = True  # move the pelvis where a stance foot cannot be reached (counted)
+    pelvis_fix_passes: int = 3
+    pelvis_fix_weight: float = 0.05  # regularisation of the pelvis offset vs foot errors
+    pelvis_fix_overshoot: float = 1.1  # applied offset / solved offset (margin for the smoothing)
+    swing_weight_in_fix: float = 0.05
+    pelvis_fix_max_m: float = 0.25  # largest pelvis offset one pass may apply
+    pelvis_fix_rotation: bool = True  # the fix may also tilt/turn the pelvis
+    pelvis_fix_rot_weight: float = 0.05  # regularisation of the pelvis rotation offset (per rad)
+    pelvis_fix_max_rad: float = 0.35
+    pelvis_fix_pad_s: float = 0.15  # the offset ramps in and out over this time around the frames that need it
+
+
+@dataclass
+class HumanLowerBody:
+    """Human lower-body inputs (world frame of the capture, z up)."""
+
+    sole_pos: dict[str, np.ndarray]  # foot -> (T,3) sole centre
+    foot_R: dict[str, np.ndarray]  # foot -> (T,3,3) x heel->toe, z up
+    pelvis_pos: np.ndarray  # (T,3)
+    pelvis_R: np.ndarray  # (T,3,3) x fwd, y left, z up
+    leg_length: float  # m (hip->sole, same definition as RobotModel.leg_length)
+    hip_distance: float  # m
+    contact_points: dict[str, list[np.ndarray]] | None = None  # foot -> [(T,3) heel, (T,3) toe] for support detection
+
+
+@dataclass
+class LowerBodyResult:
+    pelvis_pos: np.ndarray  # (T,3) after the reach fix (the base of the robot motion)
+    pelvis_R: np.ndarray  # (T,3,3)
+    pelvis_scaled: np.ndarray  # (T,3) Eqs. 3-5 as they are (actor_pelvis_scaled)
+    foot_pos: dict[str, np.ndarray]  # sole centres (T,3)
+    foot_R: dict[str, np.ndarray]
+    footprints: list[Footprint]  # robot footprints (same frames as the human's)
+    k: np.ndarray  # (3,)
+    leg_q: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> (T, 6)
+    leg_position_error: dict[str, np.ndarray] = field(default_factory=dict)
+    leg_rotation_error: dict[str, np.ndarray] = field(default_factory=dict)
+    unreachable: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> (T,) bool
+    pelvis_lowered_frames: int = 0
+    pelvis_lowered_max: float = 0.0  # m
+    swing_floor_clipped_frames: int = 0
+    foot_yaw_clamped_footprints: int = 0  # footprints whose heading was limited w.r.t. the pelvis
+    foot_yaw_clamped_frames: int = 0  # swing frames likewise
+    pelvis_fixed_frames: int = 0  # frames whose pelvis was moved so a stance foot is reachable
+    pelvis_fix_max: float = 0.0  # m
+    pelvis_fix_max_rot: float = 0.0  # rad
+    pelvis_correction: np.ndarray | None = None  # (T,6) total offset (translation, rotation vector) of the pelvis fix
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _local(yaw: float, v: np.ndarray) -> np.ndarray:
+    return rot_z(yaw).T @ v
+
+
+def map_footprints(human_fps: list[Footprint], k: np.ndarray, w_h: float, w_r: float, hip_correction: bool = True,
+                   origin: np.ndarray | None = None) -> list[Footprint]:
+    """Robot footprints from the human's (Eq. 2 applied to footprints, chained)."""
+    fps = sorted(human_fps, key=lambda f: (f.start_frame, f.foot))
+    out: list[Footprint | None] = [None] * len(fps)
+    for i, fp in enumerate(fps):
+        # reference: the latest-started already-mapped footprint of the other foot that is down at
+        # (or before) this one's start; else any previously mapped footprint
+        ref = None
+        for j in range(i - 1, -1, -1):
+            if fps[j].foot != fp.foot and fps[j].start_frame <= fp.start_frame:
+                ref = j
+                break
+        if ref is None:
+            for j in range(i - 1, -1, -1):
+                ref = j
+                break
+        if ref is None:
+            pos = fp.position.copy() if origin is None else np.asarray(origin, float).copy()
+            pos[2] = 0.0
+            out[i] = Footprint(fp.foot, fp.start_frame, fp.end_frame, pos, fp.yaw)
+            continue
+        h_ref, r_ref = fps[ref], out[ref]
+        d = _local(h_ref.yaw, fp.position - h_ref.position)
+        d[2] = 0.0
+        s = k * d
+        if hip_correction and fp.foot != h_ref.foot:
+            sgn = 1.0 if fp.foot == "left" else -1.0
+            s[1] = k[1] * (d[1] - sgn * w_h) + sgn * w_r
+        pos = r_ref.position + rot_z(r_ref.yaw) @ s
+        pos[2] = 0.0
+        out[i] = Footprint(fp.foot, fp.start_frame, fp.end_frame, pos, r_ref.yaw + (fp.yaw - h_ref.yaw))
+    return [f for f in out if f is not None]
+
+
+def _support_segments(fp_idx: dict[str, np.ndarray]) -> np.ndarray:
+    """(T,) code: 1 left only, 2 right only, 3 both, 0 none."""
+    return ((fp_idx["left"] >= 0) * 1 + (fp_idx["right"] >= 0) * 2).astype(int)
+
+
+def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: RobotModel, rate_hz: float,
+                   options: LowerBodyOptions | None = None, solve_ik: bool = True) -> LowerBodyResult:
+    """Robot pelvis and sole trajectories (Eqs. 2-5) and, if ``solve_ik``, the leg joint angles."""
+    o = options or LowerBodyOptions()
+    T = len(human.pelvis_pos)
+    k_default = robot.leg_length / human.leg_length
+    k = np.array(o.k if o.k is not None else (k_default,) * 3, float)
+    w_h, w_r = human.hip_distance, robot.hip_distance
+    # foot headings relative to the pelvis within what the robot's hip yaw allows
+    pel_yaw = np.unwrap(np.arctan2(human.pelvis_R[:, 1, 0], human.pelvis_R[:, 0, 0]))
+    yaw_lim = {}
+    for f in FEET:
+        lo, hi = robot.leg_yaw_range(f)
+        yaw_lim[f] = (max(lo + o.foot_yaw_margin, -o.max_foot_yaw), min(hi - o.foot_yaw_margin, o.max_foot_yaw))
+    n_fp_clamped = 0
+    h_fps = []
+    for fp in sorted(human_fps, key=lambda f: (f.start_frame, f.foot)):
+        py = np.arctan2(np.mean(np.sin(pel_yaw[fp.start_frame:fp.end_frame + 1])),
+                        np.mean(np.cos(pel_yaw[fp.start_frame:fp.end_frame + 1])))
+        rel = _wrap(fp.yaw - py)
+        rel_c = float(np.clip(rel, *yaw_lim[fp.foot]))
+        if abs(rel_c - rel) > 1e-9:
+            n_fp_clamped += 1
+        h_fps.append(Footprint(fp.foot, fp.start_frame, fp.end_frame, fp.position.copy(), py + rel_c))
+    human_fps = h_fps
+    r_fps = map_footprints(human_fps, k, w_h, w_r, o.hip_correction)
+    fp_idx = {f: np.full(T, -1, int) for f in FEET}
+    for i, fp in enumerate(h_fps):
+        fp_idx[fp.foot][fp.start_frame:fp.end_frame + 1] = i
+    seg = _support_segments(fp_idx)
+    if np.any(seg == 0):
+        bad = np.flatnonzero(seg == 0)
+        from .errors import InputError
+        raise InputError(f"{len(bad)} frames without a support foot (flight) reached the lower-body mapping", None, int(bad[0]))
+
+    # ---- pelvis relative to each active footprint (Eqs. 3-5)
+    floor_h = {f: np.median([fp.position[2] for fp in h_fps if fp.foot == f]) if any(fp.foot == f for fp in h_fps)
+               else 0.0 for f in FEET}
+    floor_all = float(np.mean(list(floor_h.values())))
+    rz_h = human.pelvis_pos[:, 2] - floor_all
+    r_init_h = float(np.percentile(rz_h, o.pelvis_max_percentile))
+    r_init_r = robot.pelvis_height_initial
+    pel_z = k[2] * (rz_h - r_init_h) + r_init_r
+
+    def pelvis_via(foot: str) -> np.ndarray:
+        out = np.full((T, 2), np.nan)
+        idx = fp_idx[foot]
+        sgn = 1.0 if foot == "left" else -1.0
+        for i in np.unique(idx[idx >= 0]):
+            frames = np.flatnonzero(idx == i)
+            hf, rf = h_fps[i], r_fps[i]
+            c, s = np.cos(hf.yaw), np.sin(hf.yaw)
+            d = human.pelvis_pos[frames, :2] - hf.position[:2]
+            lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+            rx = k[0] * lx
+            ry = k[1] * (ly + sgn * w_h / 2) - sgn * w_r / 2 if o.hip_correction else k[1] * ly
+            cr, sr = np.cos(rf.yaw), np.sin(rf.yaw)
+            out[frames, 0] = rf.position[0] + cr * rx - sr * ry
+            out[frames, 1] = rf.position[1] + sr * rx + cr * ry
+        return out
+
+    via = {f: pelvis_via(f) for f in FEET}
+    pel_xy = np.where((seg == 1)[:, None], via["left"], via["right"])
+    # double support: blend from the previous single-support foot to the next one
+    from .support_phases import runs
+    for a, b in runs(seg == 3):
+        prev = {1: "left", 2: "right"}.get(int(seg[a - 1])) if a > 0 else None
+        nxt = {1: "left", 2: "right"}.get(int(seg[b + 1])) if b < T - 1 else None
+        n = b - a + 1
+        s = smoothstep((np.arange(n) + 0.5) / n)
+        w_left_start = 0.5 if prev is None else (1.0 if prev == "left" else 0.0)
+        w_left_end = 0.5 if nxt is None else (1.0 if nxt == "left" else 0.0)
+        wl = (1 - s) * w_left_start + s * w_left_end
+        pel_xy[a:b + 1] = wl[:, None] * via["left"][a:b + 1] + (1 - wl[:, None]) * via["right"][a:b + 1]
+    pelvis_scaled = np.column_stack([pel_xy, pel_z])
+
+    # ---- feet (Eq. 2 for the swing foot, fixed footprints in stance)
+    foot_pos = {f: np.empty((T, 3)) for f in FEET}
+    foot_R = {f: np.empty((T, 3, 3)) for f in FEET}
+    clipped = 0
+    yaw_clamped = 0
+    for f in FEET:
+        other = "right" if f == "left" else "left"
+        idx = fp_idx[f]
+        for i in np.unique(idx[idx >= 0]):
+            frames = np.flatnonzero(idx == i)
+            foot_pos[f][frames] = r_fps[i].position
+            foot_R[f][frames] = rot_z(r_fps[i].yaw)
+        sgn = 1.0 if f == "left" else -1.0
+        for a, b in runs(idx < 0):
+            frames = np.arange(a, b + 1)
+            oi = fp_idx[other][frames]
+            raw = np.empty((len(frames), 3))
+            for u in np.unique(oi):
+                sel = oi == u
+                hf, rf = h_fps[u], r_fps[u]
+                d = (human.sole_pos[f][frames[sel]] - hf.position) @ rot_z(hf.yaw)  # rows: local coords
+                sc = d * k
+                if o.hip_correction:
+                    sc[:, 1] = k[1] * (d[:, 1] - sgn * w_h) + sgn * w_r
+                raw[sel] = rf.position + sc @ rot_z(rf.yaw).T
+            raw[:, 2] = k[2] * (human.sole_pos[f][frames, 2] - floor_h[f])
+            Rh = human.foot_R[f][frames].copy()
+            fy = np.arctan2(Rh[:, 1, 0], Rh[:, 0, 0])
+            rel = _wrap(fy - pel_yaw[frames])
+            rel_c = np.clip(rel, *yaw_lim[f])
+            fix = np.abs(rel_c - rel) > 1e-9
+            if fix.any():
+                yaw_clamped += int(fix.sum())
+                for j in np.flatnonzero(fix):
+                    Rh[j] = rot_z(rel_c[j] - rel[j]) @ Rh[j]
+            # from footprint to footprint: the base path goes from the previous footprint to the
+            # next one (smoothstep, zero end velocity); the actor's deviation from ITS straight
+            # path between its own swing ends is added, faded in and out at both ends, so the
+            # robot foot leaves and lands with zero velocity (the actor's is not zero where the
+            # contact hysteresis releases it)
+            n = len(frames)
+            tau = (np.arange(n) + 1.0) / (n + 1.0)
+            s = smoothstep(tau)
+            fade = smoothstep(np.minimum(tau, 1.0 - tau) / max(o.swing_fade, 1e-6))
+            has0, has1 = a > 0, b < T - 1
+            P0 = foot_pos[f][a - 1] if has0 else None
+            P1 = foot_pos[f][b + 1] if has1 else None
+            R0 = foot_R[f][a - 1] if has0 else None
+            R1 = foot_R[f][b + 1] if has1 else None
+            if not has0 and not has1:  # whole clip in swing for this foot: raw mapping
+                pos, Rs = raw, Rh
+            elif not has0:  # clip starts in swing: the raw path, shifted rigidly onto the landing
+                pos = raw + (P1 - raw[-1])
+                Rs = np.einsum("ij,tjk->tik", R1 @ Rh[-1].T, Rh)
+            elif not has1:  # clip ends in swing: shifted rigidly from the last footprint
+                pos = raw + (P0 - raw[0])
+                Rs = np.einsum("ij,tjk->tik", R0 @ Rh[0].T, Rh)
+            else:
+                line_h = (1 - s)[:, None] * raw[0] + s[:, None] * raw[-1]
+                pos = (1 - s)[:, None] * P0 + s[:, None] * P1 + fade[:, None] * (raw - line_h)
+                Rs = np.empty_like(Rh)
+                dR = pin.log3(R1 @ R0.T)
+                dRh = pin.log3(Rh[-1] @ Rh[0].T)
+                for j in range(n):
+                    base = pin.exp3(s[j] * dR) @ R0
+                    line = pin.exp3(s[j] * dRh) @ Rh[0]
+                    Rs[j] = pin.exp3(fade[j] * pin.log3(Rh[j] @ line.T)) @ base
+            pos = np.array(pos, float)
+            low = pos[:, 2] < o.swing_min_height
+            clipped += int(low.sum())
+            pos[low, 2] = o.swing_min_height
+            foot_pos[f][frames] = pos
+            foot_R[f][frames] = Rs
+
+    # ---- reach: lower the pelvis where a leg would be over-stretched
+    pelvis_R = np.asarray(human.pelvis_R, float)
+    pel = pelvis_scaled.copy()
+    need = np.zeros(T)
+    for f in FEET:
+        dmax = o.max_reach_fraction * leg_max_reach(robot, f)
+        chain = robot.leg_chain(f)
+        chain.fk(np.zeros(chain.n))
+        hip_local = chain.position("hip")
+        hip = pel + np.einsum("tij,j->ti", pelvis_R, hip_local)
+        v = foot_pos[f] - hip
+        horiz2 = v[:, 0] ** 2 + v[:, 1] ** 2
+        dist = np.sqrt(horiz2 + v[:, 2] ** 2)
+        over = dist > dmax
+        # lower so that |v + dz e_z| = dmax (v_z < 0): dz = -v_z - sqrt(dmax^2 - horiz2)
+        vert_ok = np.sqrt(np.maximum(dmax ** 2 - horiz2, 0.0))
+        need = np.maximum(need, np.where(over, np.maximum(-v[:, 2] - vert_ok, 0.0), 0.0))
+    lowered = int(np.count_nonzero(need > 1e-6))
+    if lowered:
+        w = max(1, int(round(o.lowering_smooth_s * rate_hz)))
+        # running max then moving average: smooth and never less than needed
+        from scipy.ndimage import maximum_filter1d, uniform_filter1d
+        need_s = uniform_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), size=2 * w + 1, mode="nearest")
+        need_s = np.maximum(need_s, need)
+        pel[:, 2] -= need_s
+    res = LowerBodyResult(pel, pelvis_R, pelvis_scaled, foot_pos, foot_R, r_fps, k,
+                          pelvis_lowered_frames=lowered, pelvis_lowered_max=float(need.max()) if T else 0.0,
+                          swing_floor_clipped_frames=clipped, foot_yaw_clamped_footprints=n_fp_clamped,
+                          foot_yaw_clamped_frames=yaw_clamped)
+    if solve_ik:
+        stance = {f: fp_idx[f] >= 0 for f in FEET}
+        for f in FEET:
+            q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f])
+            res.leg_q[f] = q
+            res.leg_position_error[f] = ep
+            res.leg_rotation_error[f] = er
+            res.unreachable[f] = ~ok
+        if o.pelvis_fix:
+            for _ in range(o.pelvis_fix_passes):
+                if not _pelvis_fix_pass(robot, res, stance, rate_hz, o):
+                    break
+    return res
+
+
+def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: float, tol_rot: float) -> np.ndarray:
+    bad = np.zeros(len(res.pelvis_pos), bool)
+    for f in FEET:
+        bad |= stance[f] & ((res.leg_position_error[f] > tol_pos) | (res.leg_rotation_error[f] > tol_rot))
+    return bad
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray, targets: dict, q0: dict,
+                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15):
+    """Pelvis offset (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
+    box-bounded Gauss-Newton: feet on their targets (weighted: stance 1, swing small), the offsets
+    regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad)."""
+    from .upper_body_ik import _box_ls
+    chains = {f: robot.leg_chain(f) for f in FEET}
+    n = 6 + sum(c.n for c in chains.values())
+    x = np.zeros(6)
+    q = {f: np.asarray(q0[f], float).copy() for f in FEET}
+    sl = {"left": slice(6, 6 + chains["left"].n), "right": slice(6 + chains["left"].n, n)}
+    lo = np.concatenate([np.full(6, -np.inf)] + [chains[f].q_lower for f in FEET])
+    hi = np.concatenate([np.full(6, np.inf)] + [chains[f].q_upper for f in FEET])
+    for _ in range(iters):
+        R = pin.exp3(x[3:]) @ R_pel
+        RT = R.T
+        p0 = p_pel + x[:3]
+        rows, res_ = [], []
+        for f in FEET:
+            ch = chains[f]
+            ch.fk(q[f])
+            p, Rq = ch.pose("sole")
+            v = targets[f][0] - p0
+            pt = RT @ v
+            Rt = RT @ targets[f][1]
+            J = ch.jacobian("sole")
+            A = np.zeros((6, n))
+            A[:3, :3] = RT
+            A[:3, 3:6] = -RT @ _skew(v)
+            A[3:, 3:6] = RT
+            A[:, sl[f]] = J
+            A[3:] *= ROT_WEIGHT
+            e = np.concatenate([pt - p, ROT_WEIGHT * pin.log3(Rt @ Rq.T)])
+            rows.append(weights[f] * A)
+            res_.append(weights[f] * e)
+        A = np.zeros((6, n))
+        A[:3, :3] = w_pelvis * np.eye(3)
+        A[3:, 3:6] = w_rot * np.eye(3)
+        rows.append(A)
+        res_.append(np.concatenate([-w_pelvis * x[:3], -w_rot * x[3:]]))
+        A = np.vstack(rows)
+        e = np.concatenate(res_)
+        H = A.T @ A + 1e-6 * np.eye(n)
+        cur = np.concatenate([x] + [q[f] for f in FEET])
+        dx = _box_ls(H, A.T @ e, lo - cur, hi - cur)
+        step = np.max(np.abs(dx[3:6]))
+        if step > 0.3:
+            dx *= 0.3 / step
+        cur = cur + dx
+        x = cur[:6].copy()
+        for f in FEET:
+            q[f] = cur[sl[f]]
+        if np.max(np.abs(dx)) < 1e-6:
+            break
+    return x, q
+
+
+def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: "LowerBodyOptions") -> bool:
+    """Where a STANCE foot cannot be reached, move the pelvis (smoothly, in windows) so that it
+    can; re-solve the legs there. Returns False when nothing was to fix."""
+    from scipy.ndimage import uniform_filter1d
+    T = len(res.pelvis_pos)
+    bad = _stance_bad(res, stance, 1e-3, 1e-2)
+    if not bad.any():
+        return False
+    delta = np.full((T, 6), np.nan)
+    for t in np.flatnonzero(bad):
+        w = {f: (1.0 if stance[f][t] else o.swing_weight_in_fix) for f in FEET}
+        d, _ = _joint_pelvis_solve(robot, res.pelvis_pos[t], res.pelvis_R[t],
+                                   {f: (res.foot_pos[f][t], res.foot_R[f][t]) for f in FEET},
+                                   {f: res.leg_q[f][t] for f in FEET}, w, o.pelvis_fix_weight,
+                                   o.pelvis_fix_rot_weight if o.pelvis_fix_rotation else 1e6)
+        d = d * o.pelvis_fix_overshoot
+        nd, nr = np.linalg.norm(d[:3]), np.linalg.norm(d[3:])
+        if nd > o.pelvis_fix_max_m:
+            d[:3] *= o.pelvis_fix_max_m / nd
+        if nr > o.pelvis_fix_max_rad:
+            d[3:] *= o.pelvis_fix_max_rad / nr
+        delta[t] = d
+    pad = max(1, int(round(o.pelvis_fix_pad_s * rate_hz)))
+    from .support_phases import runs
+    window = np.zeros(T, bool)
+    for a, b in runs(bad):
+        window[max(0, a - pad):min(T, b + pad + 1)] = True
+    corr = np.zeros((T, 6))
+    for a, b in runs(window):
+        ks = np.flatnonzero(bad[a:b + 1]) + a
+        kt = np.concatenate([[a - 1], ks, [b + 1]]).astype(float)
+        for j in range(6):
+            kv = np.concatenate([[0.0], delta[ks, j], [0.0]])
+            corr[a:b + 1, j] = np.interp(np.arange(a, b + 1), kt, kv)
+    sm = max(1, int(round(0.05 * rate_hz)))
+    corr = uniform_filter1d(corr, size=2 * sm + 1, axis=0, mode="nearest")
+    corr[~window] = 0.0
+    for a, b in runs(window):  # the smoothing must not undo the needed offsets
+        ks = np.flatnonzero(bad[a:b + 1]) + a
+        for cs in (slice(0, 3), slice(3, 6)):
+            need = np.linalg.norm(delta[ks, cs], axis=1)
+            have = np.einsum("ij,ij->i", corr[ks, cs], delta[ks, cs]) / np.maximum(need, 1e-12)
+            ok = (need > 1e-9) & (have > 0.2 * need)
+            if ok.any():
+                corr[a:b + 1, cs] *= float(np.clip(np.max(need[ok] / have[ok]), 1.0, 3.0))
+    if res.pelvis_correction is None:
+        res.pelvis_correction = np.zeros((T, 6))
+    improved = False
+    # apply window by window; keep a window's change only if its worst stance error went down
+    for a, b in runs(window):
+        sl = slice(a, b + 1)
+        pel = res.pelvis_pos[sl] + corr[sl, :3]
+        Rw = res.pelvis_R[sl].copy()
+        for j in np.flatnonzero(np.linalg.norm(corr[sl, 3:], axis=1) > 1e-9):
+            Rw[j] = pin.exp3(corr[a + j, 3:]) @ Rw[j]
+        new = {}
+        for f in FEET:
+            seed = res.leg_q[f][a - 1] if a > 0 else None
+            new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
+                                       restart_mask=stance[f][sl])
+
+        def worst(errs):
+            return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())
+
+        before = worst({f: (res.leg_position_error[f][sl], res.leg_rotation_error[f][sl]) for f in FEET})
+        after = worst({f: (new[f][1], new[f][2]) for f in FEET})
+        if after < before - 1e-6:
+            improved = True
+            res.pelvis_pos[sl] = pel
+            res.pelvis_R[sl] = Rw
+            res.pelvis_correction[sl] += corr[sl]
+            for f in FEET:
+                q, ep, er, ok = new[f]
+                res.leg_q[f][sl], res.leg_position_error[f][sl], res.leg_rotation_error[f][sl] = q, ep, er
+                res.unreachable[f][sl] = ~ok
+    nrm = np.linalg.norm(res.pelvis_correction[:, :3], axis=1)
+    nrr = np.linalg.norm(res.pelvis_correction[:, 3:], axis=1)
+    res.pelvis_fixed_frames = int(np.count_nonzero((nrm > 1e-6) | (nrr > 1e-6)))
+    res.pelvis_fix_max = float(nrm.max())
+    res.pelvis_fix_max_rot = float(nrr.max())
+    return improved

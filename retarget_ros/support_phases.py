@@ -1,0 +1,233 @@
+"""Support phases and footprints of a captured human (paper Sec. III-B, first step).
+
+Per foot, contact is decided from the HEIGHT above the floor AND the SPEED of its sole points
+(heel and toe when given, else the sole centre), with hysteresis (see :class:`SupportOptions`);
+the foot is down while any of its points is down (heel strike, toe-off and relevé count):
+
+* a foot touches down when ``height < h_on`` and ``speed < v_on``;
+* it lifts off when ``height > h_off`` or ``speed > v_off``;
+* stances shorter than ``min_stance_s`` are dropped, swings shorter than ``min_swing_s`` merged.
+
+Heights are measured from the floor: ``floor_z`` if given, else each point's own low percentile
+of its height (so marker/joint offsets above the real floor cancel out).
+
+A foot low on the floor (below ``h_off``) but too fast for contact (gliding, swivelling, as in
+the CMU dances) is taken as the support in frames where no foot is at rest
+(``glide_as_contact``), and so is a slow foot up to ``h_relaxed`` (relevé: standing on the ball
+of the foot lifts the heel and toe landmarks). The paper assumes at least one foot on the ground: a flight phase
+(no foot down) shorter than
+``max_bridge_s`` (0.05 s) is bridged by keeping the lower foot down; a longer one raises
+:class:`~retarget_ros.errors.InputError` naming its frames.
+
+Footprints: one :class:`~retarget_ros.footprint.Footprint` per stance, position = mean sole centre
+during the stance (z = the floor height of that foot), yaw = heading of the mean foot rotation.
+No slip: the stance foot is fixed at its footprint (callers use ``stance_foot_trajectory``).
+
+Pure numpy; inputs are (T,3) sole-centre positions and (T,3,3) foot rotations per foot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .footprint import FEET, Footprint, support_from_contacts
+
+
+@dataclass
+class SupportOptions:
+    h_on: float = 0.03  # m above the floor: may touch down below this
+    h_off: float = 0.05  # m: lifts off above this
+    v_on: float = 0.30  # m/s: may touch down below this sole-centre speed
+    v_off: float = 0.60  # m/s: lifts off above this
+    min_stance_s: float = 0.08  # shorter stances are dropped
+    min_swing_s: float = 0.05  # shorter swings are merged into the stance
+    max_bridge_s: float = 0.05  # flight phases up to this are bridged (lower foot kept down)
+    floor_z: float | None = None  # None: per-foot low percentile of the sole-centre height
+    floor_percentile: float = 2.0
+    glide_as_contact: bool = True  # no foot at rest: a foot low on the floor (< h_off) but moving supports
+    h_relaxed: float = 0.10  # ... and so does a foot slower than v_off below this (relevé: heel and toe markers up)
+    speed_filter_s: float = 0.05  # moving-average window on the speed
+
+
+@dataclass
+class SupportResult:
+    support: np.ndarray  # (T,) int8 FLIGHT/LEFT/RIGHT/DOUBLE
+    contact: dict[str, np.ndarray]  # foot -> (T,) bool
+    footprints: list[Footprint]
+    floor_z: dict[str, float]  # per-foot floor height used
+    height: dict[str, np.ndarray]  # foot -> (T,) m above floor
+    speed: dict[str, np.ndarray]  # foot -> (T,) m/s
+    bridged_frames: int = 0
+    glide_frames: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
+    if n <= 1:
+        return x
+    k = np.ones(n) / n
+    pad = n // 2
+    xp = np.pad(x, (pad, n - 1 - pad), mode="edge")
+    return np.convolve(xp, k, mode="valid")
+
+
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive (start, end) index pairs of the True runs of a boolean array."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def hysteresis_contact(height: np.ndarray, speed: np.ndarray, opts: SupportOptions) -> np.ndarray:
+    """(T,) bool contact from height and speed with the on/off hysteresis (initial state from frame 0)."""
+    T = len(height)
+    out = np.zeros(T, bool)
+    down = bool(height[0] < opts.h_off and speed[0] < opts.v_off) if T else False
+    for t in range(T):
+        h, v = height[t], speed[t]
+        if down:
+            if h > opts.h_off or v > opts.v_off:
+                down = False
+        elif h < opts.h_on and v < opts.v_on:
+            down = True
+        out[t] = down
+    return out
+
+
+def _clean_runs(contact: np.ndarray, min_stance: int, min_swing: int) -> np.ndarray:
+    c = contact.copy()
+    T = len(c)
+    # merge short swings (gaps between stances)
+    for a, b in runs(~c):
+        if a > 0 and b < T - 1 and (b - a + 1) < min_swing:
+            c[a:b + 1] = True
+    # drop short stances
+    for a, b in runs(c):
+        if (b - a + 1) < min_stance:
+            c[a:b + 1] = False
+    return c
+
+
+def foot_speed(position: np.ndarray, rate_hz: float, filter_s: float = 0.05) -> np.ndarray:
+    v = np.gradient(position, 1.0 / rate_hz, axis=0)
+    s = np.linalg.norm(v, axis=1)
+    return _moving_average(s, max(1, int(round(filter_s * rate_hz))))
+
+
+def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarray], rate_hz: float,
+                   options: SupportOptions | None = None, source: str = "",
+                   contact_points: dict[str, list[np.ndarray]] | None = None) -> SupportResult:
+    """Support codes + footprints from per-foot sole-centre positions (T,3) and rotations (T,3,3).
+
+    ``contact_points`` (optional): per foot a list of (T,3) points of the sole (e.g. heel and toe);
+    the foot is down while ANY of its points is down (each point with its own floor level and the
+    height/speed hysteresis), so heel strike and toe-off count as contact. Without them the sole
+    centre is the only point.
+
+    Raises InputError (with the frames) on flight phases longer than ``max_bridge_s`` and when no
+    foot is ever down.
+    """
+    o = options or SupportOptions()
+    T = len(sole_pos["left"])
+    floor, height, speed, contact = {}, {}, {}, {}
+    for f in FEET:
+        p = np.asarray(sole_pos[f], float)
+        if not np.all(np.isfinite(p)):
+            bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
+            raise InputError(f"{f} foot position missing (NaN) in {len(bad)} frames", source, int(bad[0]))
+        pts = [np.asarray(x, float) for x in (contact_points or {}).get(f, [])] or [p]
+        down = np.zeros(T, bool)
+        hs, vs, fl = [], [], []
+        for x in pts:
+            fz = float(o.floor_z) if o.floor_z is not None else float(np.percentile(x[:, 2], o.floor_percentile))
+            h = x[:, 2] - fz
+            v = foot_speed(x, rate_hz, o.speed_filter_s)
+            down |= hysteresis_contact(h, v, o)
+            hs.append(h)
+            vs.append(v)
+            fl.append(fz)
+        floor[f] = float(o.floor_z) if o.floor_z is not None else float(np.percentile(p[:, 2], o.floor_percentile))
+        height[f] = np.min(hs, axis=0)
+        speed[f] = np.min(vs, axis=0)
+        contact[f] = _clean_runs(down, max(1, int(round(o.min_stance_s * rate_hz))),
+                                 max(1, int(round(o.min_swing_s * rate_hz))))
+    notes: list[str] = []
+    flight = ~(contact["left"] | contact["right"])
+    if flight.all():
+        raise InputError("no foot is ever on the ground (the mapping needs at least one support foot)", source, 0)
+    glided = 0
+    if o.glide_as_contact and flight.any():
+        # a foot low on the floor but moving (gliding / swivelling) still supports the body: in
+        # frames with no foot down, the lower foot counts as down if it is below h_off
+        low_l = (height["left"] < o.h_off) | ((height["left"] < o.h_relaxed) & (speed["left"] < o.v_off))
+        low_r = (height["right"] < o.h_off) | ((height["right"] < o.h_relaxed) & (speed["right"] < o.v_off))
+        pick_l = flight & low_l & (~low_r | (height["left"] <= height["right"]))
+        pick_r = flight & low_r & ~pick_l
+        contact["left"] |= pick_l
+        contact["right"] |= pick_r
+        glided = int(pick_l.sum() + pick_r.sum())
+        if glided:
+            notes.append(f"{glided} frames with no foot at rest: the lower, gliding foot taken as support")
+        flight = ~(contact["left"] | contact["right"])
+    bridged = 0
+    max_bridge = int(round(o.max_bridge_s * rate_hz))
+    long_flights = []
+    for a, b in runs(flight):
+        n = b - a + 1
+        if n <= max_bridge or a == 0 or b == T - 1:
+            # bridge: the lower foot stays down (clip ends: extend the first/last stance)
+            lower = "left" if np.mean(height["left"][a:b + 1]) <= np.mean(height["right"][a:b + 1]) else "right"
+            if a == 0 or b == T - 1:
+                # the foot whose stance touches this edge gap
+                nxt = b + 1 if a == 0 else a - 1
+                cands = [f for f in FEET if contact[f][nxt]]
+                lower = cands[0] if len(cands) == 1 else lower
+                if n > max_bridge:
+                    notes.append(f"flight at clip {'start' if a == 0 else 'end'} frames {a}-{b} bridged with the {lower} foot")
+            contact[lower][a:b + 1] = True
+            bridged += n
+        else:
+            long_flights.append((a, b))
+    if long_flights:
+        desc = ", ".join(f"{a}-{b} ({(b - a + 1) / rate_hz:.2f} s)" for a, b in long_flights[:8])
+        more = f" and {len(long_flights) - 8} more" if len(long_flights) > 8 else ""
+        raise InputError(f"flight phase (no foot on the ground) at frames {desc}{more}; the mapping assumes at "
+                         f"least one foot down (longest bridged gap is {o.max_bridge_s:.2f} s)", source, long_flights[0][0])
+    support = support_from_contacts(contact["left"], contact["right"])
+    footprints: list[Footprint] = []
+    for f in FEET:
+        R = np.asarray(foot_rot[f], float)
+        p = np.asarray(sole_pos[f], float)
+        for a, b in runs(contact[f]):
+            pos = p[a:b + 1].mean(axis=0)
+            pos[2] = floor[f]
+            footprints.append(Footprint(f, a, b, pos, mean_yaw(R[a:b + 1])))
+    footprints.sort(key=lambda fp: (fp.start_frame, fp.foot))
+    return SupportResult(support, contact, footprints, floor, height, speed, bridged_frames=bridged, glide_frames=glided, notes=notes)
+
+
+def mean_yaw(R: np.ndarray) -> float:
+    """Circular mean heading of a (n,3,3) stack of rotations (x axis projected on the ground)."""
+    x = R[:, :, 0]
+    return float(np.arctan2(np.sum(x[:, 1]), np.sum(x[:, 0])))
+
+
+def footprint_of(footprints: list[Footprint], foot: str, frame: int) -> Footprint | None:
+    for fp in footprints:
+        if fp.foot == foot and fp.covers(frame):
+            return fp
+    return None
+
+
+def footprint_index(footprints: list[Footprint], foot: str, T: int) -> np.ndarray:
+    """(T,) index into ``footprints`` of the stance of ``foot`` covering each frame, -1 in swing."""
+    idx = np.full(T, -1, dtype=int)
+    for i, fp in enumerate(footprints):
+        if fp.foot == foot:
+            idx[fp.start_frame:fp.end_frame + 1] = i
+    return idx

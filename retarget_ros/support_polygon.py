@@ -1,0 +1,152 @@
+"""Support polygons: the one home. Convex hull of the sole rectangles of the feet in contact.
+
+A sole is a ``foot_length`` x ``foot_width`` rectangle centred on the sole-centre pose (x forward
+along the foot's x axis), projected on the ground plane. Margins are signed distances in metres:
+positive inside the polygon (distance to the nearest edge), negative outside (minus the distance
+to the polygon), NaN in flight frames.
+
+Vectorised over frames with the support-function identity
+``margin(p) = min_{|n|=1} (h_K(n) - n.p)``, h_K(n) = max over the hull points of n.v; the minimum
+is attained at an edge normal (p inside, or p closest to an edge) or at the direction from the
+nearest vertex to p, so checking those finitely many candidate directions is exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+
+_PAIRS = np.triu_indices(8, 1)
+
+
+def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
+    """(..., 4) xyzw -> (..., 3, 3); normalises."""
+    q = np.asarray(quat_xyzw, float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - z * w)
+    R[..., 0, 2] = 2 * (x * z + y * w)
+    R[..., 1, 0] = 2 * (x * y + z * w)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - x * w)
+    R[..., 2, 0] = 2 * (x * z - y * w)
+    R[..., 2, 1] = 2 * (y * z + x * w)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
+    """Ground-plane corners (..., 4, 2) of the sole rectangle(s), counter-clockwise seen from above."""
+    R = quat_to_matrix(quat_xyzw)
+    hl, hw = 0.5 * foot_length, 0.5 * foot_width
+    local = np.array([[hl, hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0], [hl, -hw, 0.0]])
+    world = np.asarray(position, float)[..., None, :] + np.einsum("...ij,kj->...ki", R, local)
+    return world[..., :2]
+
+
+def _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width):
+    """(T, 8, 2) corner points of the feet in contact (a foot not in contact repeats the other's
+    corners) and the (T,) flight mask."""
+    support = np.asarray(support).reshape(-1)
+    cl = sole_corners(left_pos, left_quat, foot_length, foot_width).reshape(-1, 4, 2)
+    cr = sole_corners(right_pos, right_quat, foot_length, foot_width).reshape(-1, 4, 2)
+    left_down = (support & LEFT).astype(bool)
+    right_down = (support & RIGHT).astype(bool)
+    a = np.where(left_down[:, None, None], cl, cr)
+    b = np.where(right_down[:, None, None], cr, cl)
+    return np.concatenate([a, b], axis=1), support == FLIGHT
+
+
+def signed_margin(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_quat, support,
+                  foot_length: float, foot_width: float) -> np.ndarray:
+    """(T,) signed distance (m) of each frame's point to that frame's support polygon."""
+    p = np.asarray(points_xy, float).reshape(-1, 2)
+    V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    _, K, _ = V.shape
+    i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
+    e = V[:, j] - V[:, i]  # (T, P, 2)
+    n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
+    ln = np.linalg.norm(n, axis=-1, keepdims=True)
+    edge_ok = ln[..., 0] > 1e-9
+    n = n / np.where(ln > 1e-9, ln, 1.0)
+    n = np.concatenate([n, -n], axis=1)
+    ok = np.concatenate([edge_ok, edge_ok], axis=1)
+    d = p[:, None, :] - V  # vertex -> point directions
+    ld = np.linalg.norm(d, axis=-1, keepdims=True)
+    d_ok = ld[..., 0] > 1e-12
+    d = d / np.where(ld > 1e-12, ld, 1.0)
+    dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
+    ok = np.concatenate([ok, d_ok], axis=1)
+    h = (dirs @ np.swapaxes(V, 1, 2)).max(axis=2)  # support function h_K(n)
+    val = h - (dirs @ p[:, :, None])[:, :, 0]
+    val = np.where(ok, val, np.inf)
+    margin = val.min(axis=1)
+    # a point on a vertex exactly: only edge directions; fine. Flight: undefined.
+    margin[flight] = np.nan
+    return margin
+
+
+def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
+    """Share of the supported (non-NaN) frames whose margin is >= ``min_margin_m``."""
+    m = np.asarray(margin, float)
+    ok = np.isfinite(m)
+    return float(np.mean(m[ok] >= min_margin_m)) if ok.any() else float("nan")
+
+
+def convex_hull(points_xy: np.ndarray) -> np.ndarray:
+    """Counter-clockwise hull (k, 2) of a small 2-D point set (Andrew's monotone chain)."""
+    pts = np.unique(np.round(np.asarray(points_xy, float), 12), axis=0)
+    if len(pts) <= 2:
+        return pts
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(tuple(p))
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(tuple(p))
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def support_polygon(left_pos, left_quat, right_pos, right_quat, support: int,
+                    foot_length: float, foot_width: float) -> np.ndarray:
+    """One frame's support polygon, (k, 2) counter-clockwise vertices; empty (0, 2) in flight."""
+    if int(support) == FLIGHT:
+        return np.zeros((0, 2))
+    V, _ = _contact_points(np.reshape(left_pos, (1, 3)), np.reshape(left_quat, (1, 4)),
+                           np.reshape(right_pos, (1, 3)), np.reshape(right_quat, (1, 4)),
+                           np.array([support]), foot_length, foot_width)
+    return convex_hull(V[0])
+
+
+def motion_margin(motion, robot, points_xy: np.ndarray | None = None) -> np.ndarray:
+    """Signed margins of ``points_xy`` (default: the motion's desired ZMP) for a RobotMotion,
+    with the sole size of ``robot`` (anything with foot_length/foot_width)."""
+    pts = motion.zmp_desired.xy if points_xy is None else points_xy
+    return signed_margin(pts, motion.left_foot_position, motion.left_foot_quat, motion.right_foot_position,
+                         motion.right_foot_quat, motion.support, robot.foot_length, robot.foot_width)
+
+
+__all__ = [
+    "DOUBLE",
+    "FLIGHT",
+    "LEFT",
+    "RIGHT",
+    "convex_hull",
+    "fraction_inside",
+    "motion_margin",
+    "quat_to_matrix",
+    "signed_margin",
+    "sole_corners",
+    "support_polygon",
+]
