@@ -30,6 +30,10 @@ from ..ros.qos import LATCHED, PREVIEW, STREAM
 from ..ros.skeleton_markers import stick_figure
 
 
+# Frames held while their clip's START is awaited (a few seconds of mocap at most).
+MAX_PENDING = 2000
+
+
 class HumanZmpEstimator(Node):
     def __init__(self) -> None:
         super().__init__("human_zmp_estimator")
@@ -74,8 +78,11 @@ class HumanZmpEstimator(Node):
                 self.info = info
                 self.estimator = None
                 self.calibration = None
-                self.pending.clear()
+                # Frames of this clip may have overtaken its START on the other topic: keep them.
+                kept = [m for m in self.pending if m.clip_id == info.clip_id]
+                self.pending = deque(kept)
                 self._reset_stats()
+                self.frames_in = len(kept)
         elif info.event == ClipInfo.EVENT_END and self.info is not None and info.clip_id == self.info.clip_id:
             self._drain()
             self.metrics_pub.publish(metrics_message("human_zmp", info.clip_id, {
@@ -85,19 +92,22 @@ class HumanZmpEstimator(Node):
 
     def _on_frame(self, msg: MocapFrame) -> None:
         with self.lock:
-            if self.info is None or msg.clip_id != self.info.clip_id:
-                return
-            self.pending.append(msg)
-            self.frames_in += 1
+            self.pending.append(msg)  # frames of a clip not started yet wait for its START
+            if len(self.pending) > MAX_PENDING:
+                self.pending.popleft()
+            if self.info is not None and msg.clip_id == self.info.clip_id:
+                self.frames_in += 1
         if msg.plates and np.isfinite(msg.net_center_of_pressure.x):
             self.plate_pub.publish(PointStamped(header=msg.header, point=msg.net_center_of_pressure))
 
     def _drain(self) -> None:
         with self.lock:
-            batch = list(self.pending)
-            self.pending.clear()
             info = self.info
-        if not batch or info is None:
+            if info is None:
+                return
+            batch = [m for m in self.pending if m.clip_id == info.clip_id]
+            self.pending = deque(m for m in self.pending if m.clip_id != info.clip_id)
+        if not batch:
             return
         t0 = time.perf_counter()
         names = list(batch[0].point_names)

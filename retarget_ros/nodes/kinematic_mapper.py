@@ -71,8 +71,11 @@ class KinematicMapper(Node):
     def _on_clip(self, info: ClipInfo) -> None:
         if info.event == ClipInfo.EVENT_START:
             with self.lock:
-                self.buffer.reset(info)
-                self.zmp_by_stamp.clear()
+                if self.buffer.info is None and self.buffer.clip_id == info.clip_id:
+                    self.buffer.info = info  # its first frames overtook the START: keep them
+                else:
+                    self.buffer.reset(info)
+                    self.zmp_by_stamp.clear()
             self.get_logger().info(f"clip '{info.clip_id}' started: {info.frame_count} frames at {info.frame_rate_hz:g} Hz")
         elif info.event == ClipInfo.EVENT_END:
             # The END event can overtake frames still queued on the other topic: map once all
@@ -98,8 +101,12 @@ class KinematicMapper(Node):
 
     def _on_frame(self, msg: MocapFrame) -> None:
         with self.lock:
-            if self.buffer.info is None or msg.clip_id != self.buffer.info.clip_id:
-                return  # a frame of a clip whose start we did not see
+            if not self.buffer.continues(msg):
+                # A new take (another clip, or the same one restarted): begin its buffer now,
+                # its START (on another topic) may still be on the way.
+                self.buffer = MocapFrameBuffer()
+                self.buffer.reset(clip_id=msg.clip_id)
+                self.zmp_by_stamp.clear()
             try:
                 self.buffer.add(msg)
             except ValueError as exc:

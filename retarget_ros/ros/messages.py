@@ -108,8 +108,10 @@ class MocapFrameBuffer:
     def __init__(self) -> None:
         self.reset()
 
-    def reset(self, info: ClipInfo | None = None) -> None:
+    def reset(self, info: ClipInfo | None = None, clip_id: str | None = None) -> None:
         self.info = info
+        self.clip_id = info.clip_id if info is not None else clip_id
+        self.last_index = -1
         self.point_names: list[str] | None = None
         self.kind = "markers"
         self.frames: list[np.ndarray] = []
@@ -124,12 +126,18 @@ class MocapFrameBuffer:
         elif names != self.point_names:
             raise ValueError(f"frame {msg.frame_index}: point names changed within clip '{msg.clip_id}'")
         self.frames.append(points_array(msg.points))
+        self.last_index = msg.frame_index
         c = msg.net_center_of_pressure
         self.cops.append(np.array([c.x, c.y, c.z]))
         self.stamps.append(to_seconds(msg.header.stamp))
 
     def __len__(self) -> int:
         return len(self.frames)
+
+    def continues(self, msg: MocapFrame) -> bool:
+        """Whether ``msg`` belongs to this take (same clip, later frame); a player restarted on
+        the same clip starts a new take at a lower frame index."""
+        return msg.clip_id == self.clip_id and msg.frame_index > self.last_index
 
     def motion(self) -> MocapMotion:
         info = self.info

@@ -1,0 +1,36 @@
+"""Issue 8: the whole graph (six processes) on a short real clip, checked through metrics.json."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+REQUIRED = {"clip": str, "robot": str, "frames": int, "duration_s": float, "fell": bool,
+            "zmp_in_support_fraction": float, "zmp_min_margin_m": float, "zmp_rms_error_m": float,
+            "pelvis_rms_to_scaled_actor_m": float, "joint_limit_violations": int, "joint_velocity_violations": int,
+            "stance_foot_slide_max_m": float, "timings_s": dict}
+
+
+def test_demo_on_a_real_clip_writes_a_full_report(short_dance_bag, tmp_path, domain_id, ros_env):
+    out = tmp_path / "report"
+    res = subprocess.run([sys.executable, "-m", "retarget_ros.cli", "demo", str(short_dance_bag), "-o", str(out),
+                          "--domain-id", str(domain_id)], env=ros_env, capture_output=True, text=True, timeout=600)
+    assert res.returncode in (0, 6), res.stdout[-3000:] + res.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key, kind in REQUIRED.items():
+        assert isinstance(metrics[key], kind) or (kind is float and isinstance(metrics[key], int)), (key, metrics[key])
+    assert metrics["clip"] == "dance3s" and metrics["robot"] == "g1"
+    assert metrics["frames"] == 300 and abs(metrics["duration_s"] - 3.0) < 1e-6
+    assert metrics["joint_limit_violations"] == 0
+    assert metrics["stance_foot_slide_max_m"] < 0.005
+    for stage in ("replay", "kinematic_mapping_node", "dynamic_mapping_service", "performance", "total"):
+        assert metrics["timings_s"][stage] > 0, stage
+    for fig in ("fig5_zmp_footprints.png", "fig6_com_zmp.png", "fig7_pelvis.png", "performance.png", "strip.png"):
+        assert (out / fig).stat().st_size > 10_000, fig
+    assert (out / "run_bag").is_dir()
+    # The robot must perform the clip: no fall and the measured ZMP inside the support polygon.
+    assert metrics["fell"] is False, metrics["fall_reason"]
+    assert metrics["zmp_in_support_fraction"] >= 0.99
+    assert res.returncode == 0
+    assert "zmp_in_support_fraction" in res.stdout  # the printed summary table
