@@ -63,21 +63,9 @@ def cmd_fit_human(args) -> int:
 
 
 def _load_source_motion(source: str):
-    from .ros.clip_source import is_mocap_file
+    from .ros.clip_source import load_mocap_motion
 
-    if is_mocap_file(source):
-        from .importers import load_motion
-
-        return load_motion(source)
-    from .ros.clip_source import load_clip
-    from .ros.messages import MocapFrameBuffer
-
-    info, frames = load_clip(source)
-    buf = MocapFrameBuffer()
-    buf.reset(info)
-    for f in frames:
-        buf.add(f)
-    return buf.motion()
+    return load_mocap_motion(source)
 
 
 def cmd_map_kinematic(args) -> int:

@@ -47,9 +47,16 @@ class ClipResult:
 
 
 def load_clip_motion(source, start_s=None, end_s=None) -> MocapMotion:
-    from .importers import load_motion
+    if isinstance(source, MocapMotion):
+        motion = source
+    elif Path(source).suffix.lower() in (".c3d", ".bvh", ".amc"):
+        from .importers import load_motion
 
-    motion = source if isinstance(source, MocapMotion) else load_motion(source)
+        motion = load_motion(source)
+    else:  # a bag made by 'retarget-ros import' (needs the ROS message libraries)
+        from .ros.clip_source import load_mocap_motion
+
+        motion = load_mocap_motion(source)
     if start_s is not None or end_s is not None:
         a = int(round((start_s or 0.0) * motion.rate_hz))
         b = motion.frame_count if end_s is None else int(round(end_s * motion.rate_hz))
@@ -84,7 +91,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
 
     t = time.perf_counter()
     motion = load_clip_motion(source, o.start_s, o.end_s)
-    clip = Path(motion.source).stem if motion.source else "clip"
+    clip = Path(str(source)).stem if not isinstance(source, MocapMotion) else (Path(motion.source).stem or "clip")
     timings["import"] = time.perf_counter() - t
     say(f"{clip}: {motion.frame_count} frames at {motion.rate_hz:g} Hz")
 

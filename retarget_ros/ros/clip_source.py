@@ -52,3 +52,19 @@ def _load_bag(path: Path, clip_id: str) -> tuple[ClipInfo, list[MocapFrame]]:
     if len(frames) != info.frame_count:
         raise InputError(f"bag has {len(frames)} frames but its clip info says {info.frame_count} (truncated?)", str(path))
     return info, frames
+
+
+def load_mocap_motion(path: str | Path):
+    """A MocapMotion from a mocap file or from a bag made by ``retarget-ros import``."""
+    if is_mocap_file(path):
+        from ..importers import load_motion
+
+        return load_motion(path)
+    from .messages import MocapFrameBuffer
+
+    info, frames = load_clip(path)
+    buf = MocapFrameBuffer()
+    buf.reset(info)
+    for f in frames:
+        buf.add(f)
+    return buf.motion()
