@@ -15,12 +15,14 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .ros_env import ros_environment
 
 PR_SET_PDEATHSIG = 1
+LOG_LINES_KEPT = 5000
 
 
 @dataclass
@@ -97,7 +99,8 @@ class Graph:
         self.log_dir = Path(log_dir) if log_dir else None
         self.echo_logs = echo_logs
         self.procs: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, list[str]] = {n.name: [] for n in nodes}
+        # The last lines of each node (bounded: a long soak must not grow the orchestrator).
+        self.logs: dict[str, deque[str]] = {n.name: deque(maxlen=LOG_LINES_KEPT) for n in nodes}
         self._log_threads: list[threading.Thread] = []
         self._event = threading.Condition()
         self._stopping = False

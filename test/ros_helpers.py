@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 from retarget_ros.ros_env import apply_ros_environment
 
@@ -55,3 +56,14 @@ class RosProbe:
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
+
+
+def wait_for_line(lines, needle: str, timeout_s: float) -> bool:
+    """Whether a log line containing ``needle`` shows up in ``lines`` (a live list) in time."""
+    deadline = time.monotonic() + timeout_s
+    tick = threading.Event()
+    while time.monotonic() < deadline:
+        if any(needle in line for line in list(lines)):
+            return True
+        tick.wait(0.05)
+    return False

@@ -49,7 +49,7 @@ def walk(rate_hz=120.0, steps=4, ss=0.6, ds=0.2, stride=0.5, lift=0.08, hip_w=0.
         t += ds if i < steps - 1 else end_ds
         swing = "right" if swing == "left" else "left"
     Ttot = t
-    n = int(round(Ttot * rate_hz))
+    n = round(Ttot * rate_hz)
     tt = np.arange(n) / rate_hz
     foot_x = {"left": np.zeros(n), "right": np.zeros(n)}
     foot_z = {"left": np.zeros(n), "right": np.zeros(n)}

@@ -9,7 +9,6 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
 import pytest
 from retarget_msgs.msg import ClipInfo, MocapFrame
 from retarget_msgs.srv import MapDynamic
@@ -20,7 +19,7 @@ from retarget_ros.graph_spec import graph_nodes
 from retarget_ros.orchestrator import Graph, NodeDied
 from retarget_ros.ros.messages import clip_info_msg, mocap_frame_msgs, robot_motion_msg
 from retarget_ros.ros.qos import LATCHED, STREAM
-from ros_helpers import RosProbe
+from ros_helpers import RosProbe, wait_for_line
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -165,8 +164,7 @@ def test_estimator_and_mapper_survive_unknown_markers_and_flight(domain_id):
         text = next(m.data for m in results if _is_mapper_report(m))
         assert "error" in text and ("marker" in text.lower() or "landmark" in text.lower())
         assert all(graph.alive().values())
-        log = "\n".join(graph.logs["human_zmp_estimator"])
-        assert "unknown_markers" in log
+        assert wait_for_line(graph.logs["human_zmp_estimator"], "clip 'unknown_markers'", 20)
 
         # A real dance with a 0.3 s jump pasted in: a flight phase, which the method excludes.
         from retarget_ros.ros.clip_source import load_clip

@@ -16,17 +16,7 @@ from retarget_msgs.msg import RobotMotion as RobotMotionMsg
 from retarget_ros.graph_spec import graph_nodes
 from retarget_ros.orchestrator import Graph
 from retarget_ros.ros.qos import LATCHED
-from ros_helpers import RosProbe
-
-
-def _wait_for_line(lines: list[str], needle: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    seen = threading.Event()
-    while time.monotonic() < deadline:
-        if any(needle in line for line in list(lines)):
-            return True
-        seen.wait(0.05)
-    return False
+from ros_helpers import RosProbe, wait_for_line
 
 
 def test_node_killed_mid_demo_is_named_and_bag_stays_readable(short_dance_bag, tmp_path, domain_id, ros_env):
@@ -40,7 +30,7 @@ def test_node_killed_mid_demo_is_named_and_bag_stays_readable(short_dance_bag, t
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
     reader.start()
     try:
-        assert _wait_for_line(lines, "replaying 'dance3s'", 90), "".join(lines)
+        assert wait_for_line(lines, "replaying 'dance3s'", 90), "".join(lines)
         victim = [c for c in psutil.Process(proc.pid).children(recursive=True)
                   if "retarget_ros.nodes.human_zmp_estimator" in " ".join(c.cmdline())]
         assert victim
@@ -92,7 +82,7 @@ def test_service_restarted_while_client_waits_gives_timeout(long_sway, domain_id
 
         caller = threading.Thread(target=call)
         caller.start()
-        assert _wait_for_line(graph.logs["dynamic_mapping_service"], "request: clip 'long_sway'", 30)
+        assert wait_for_line(graph.logs["dynamic_mapping_service"], "request: clip 'long_sway'", 30)
         graph.procs["dynamic_mapping_service"].send_signal(signal.SIGKILL)  # dies mid-request
         graph.stop()
         replacement = Graph(graph_nodes(["dynamic_mapping_service"]), domain_id=domain_id, echo_logs=False)
@@ -135,7 +125,7 @@ def test_player_restart_resets_downstream_and_next_clip_converts(short_dance_bag
         first = Graph(graph_nodes(["mocap_player"], source=str(short_dance_bag), overrides=AUTOSTART), domain_id=domain_id, echo_logs=False)
         players.append(first)
         first.start()
-        assert _wait_for_line(downstream.logs["kinematic_mapper"], "clip 'dance3s' started", 60)
+        assert wait_for_line(downstream.logs["kinematic_mapper"], "clip 'dance3s' started", 60)
         first.procs["mocap_player"].send_signal(signal.SIGKILL)
         first.stop()
         assert not got.is_set(), "a killed clip must not be mapped"
@@ -146,7 +136,8 @@ def test_player_restart_resets_downstream_and_next_clip_converts(short_dance_bag
         assert got.wait(90), "the next clip was not converted:\n" + "\n".join(downstream.logs["kinematic_mapper"][-20:])
         motion = mapped[0]
         assert motion.clip_id == "dance3s"
-        assert len(motion.joints.points) == 300  # 3 s at 100 Hz: every frame of the new clip, none of the old
+        log = "\n".join(downstream.logs["kinematic_mapper"])
+        assert len(motion.joints.points) == 300, log  # 3 s at 100 Hz: every frame of the new clip, none of the old
         log = "\n".join(downstream.logs["kinematic_mapper"])
         assert "received" not in log, "frames were lost or mixed across the restart"
         assert all(downstream.alive().values())

@@ -3,12 +3,10 @@ call services across processes, carry the localhost discovery settings, and die 
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import threading
-import time
 
 import psutil
 import pytest

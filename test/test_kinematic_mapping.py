@@ -10,16 +10,25 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from conftest import real_data_dir  # noqa: E402
-from synthetic_human import walk  # noqa: E402
+from conftest import real_data_dir
+from synthetic_human import walk
 
-from retarget_ros.errors import InputError  # noqa: E402
-from retarget_ros.footprint import DOUBLE, LEFT, RIGHT, Footprint  # noqa: E402
-from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic  # noqa: E402
-from retarget_ros.robot_model import RobotModel  # noqa: E402
-from retarget_ros.support_phases import SupportOptions, detect_support, hysteresis_contact  # noqa: E402
-from retarget_ros.zmp_mapping import blend_phase_changes, eq6_projection, nakaoka_zmp, project_zmp  # noqa: E402
-from retarget_ros.zmp_trajectory import ZmpTrajectory  # noqa: E402
+from retarget_ros.errors import InputError
+from retarget_ros.footprint import DOUBLE, LEFT, RIGHT, Footprint
+from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
+from retarget_ros.robot_model import RobotModel
+from retarget_ros.support_phases import (
+    SupportOptions,
+    detect_support,
+    hysteresis_contact,
+)
+from retarget_ros.zmp_mapping import (
+    blend_phase_changes,
+    eq6_projection,
+    nakaoka_zmp,
+    project_zmp,
+)
+from retarget_ros.zmp_trajectory import ZmpTrajectory
 
 RATE = 100.0
 
@@ -143,7 +152,7 @@ def test_blend_is_cubic_hermite_matching_ends():
 
 
 def test_nakaoka_baseline_shape():
-    T, support, fps_h, fps_r = _two_step_case()
+    _, support, _, fps_r = _two_step_case()
     z = nakaoka_zmp(support, fps_r, RATE)
     assert z.method == "nakaoka"
     assert np.allclose(z.xy[100], fps_r[1].position[:2])

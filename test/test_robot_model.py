@@ -115,7 +115,7 @@ def test_leg_ik_trajectory_warm_start_is_fast(robot):
     R = np.tile(np.eye(3), (T, 1, 1))
     fp = np.tile(robot.sole_pose(q0, "left")[0], (T, 1))
     t0 = time.perf_counter()
-    q, ep, er, ok = leg_ik_trajectory(robot, pel, R, fp, R, "left")
+    _, ep, _, ok = leg_ik_trajectory(robot, pel, R, fp, R, "left")
     dt = time.perf_counter() - t0
     print(f"{robot.name}: leg IK {T / dt:.0f} frames/s")
     assert ok.all() and ep.max() < 1e-3

@@ -32,6 +32,7 @@ from ..ros.skeleton_markers import stick_figure
 
 # Frames held while their clip's START is awaited (a few seconds of mocap at most).
 MAX_PENDING = 2000
+END_GRACE_S = 3.0
 
 
 class HumanZmpEstimator(Node):
@@ -59,6 +60,8 @@ class HumanZmpEstimator(Node):
         self.info: ClipInfo | None = None
         self.estimator: StreamingZmpEstimator | None = None
         self.calibration = None
+        self._end_info: ClipInfo | None = None
+        self._end_seen = 0.0
         self._reset_stats()
         # Wall-clock timer: it must keep draining after the replay clock stops at the clip's end.
         self.create_timer(float(self.get_parameter("batch_period_s").value), self._drain,
@@ -74,6 +77,7 @@ class HumanZmpEstimator(Node):
     def _on_clip(self, info: ClipInfo) -> None:
         if info.event == ClipInfo.EVENT_START:
             self._drain()
+            self._report_end(force=True)  # the previous clip's figures, before they are reset
             with self.lock:
                 self.info = info
                 self.estimator = None
@@ -84,11 +88,21 @@ class HumanZmpEstimator(Node):
                 self._reset_stats()
                 self.frames_in = len(kept)
         elif info.event == ClipInfo.EVENT_END and self.info is not None and info.clip_id == self.info.clip_id:
+            # END may overtake the clip's last frames: report once they are in (or after a grace).
+            self._end_info, self._end_seen = info, time.monotonic()
             self._drain()
-            self.metrics_pub.publish(metrics_message("human_zmp", info.clip_id, {
-                "frames_in": self.frames_in, "zmp_out": self.zmp_out,
-                "latency_frames": self.estimator.latency_frames if self.estimator else None,
-                "cpu_s_per_frame": self.busy_s / max(self.frames_in, 1)}))
+
+    def _report_end(self, force: bool = False) -> None:
+        info = self._end_info
+        if info is None:
+            return
+        if not force and self.frames_in < info.frame_count and time.monotonic() - self._end_seen < END_GRACE_S:
+            return
+        self._end_info = None
+        self.metrics_pub.publish(metrics_message("human_zmp", info.clip_id, {
+            "frames_in": self.frames_in, "frame_count": info.frame_count, "zmp_out": self.zmp_out,
+            "latency_frames": self.estimator.latency_frames if self.estimator else None,
+            "cpu_s_per_frame": self.busy_s / max(self.frames_in, 1)}))
 
     def _on_frame(self, msg: MocapFrame) -> None:
         with self.lock:
@@ -108,6 +122,7 @@ class HumanZmpEstimator(Node):
             batch = [m for m in self.pending if m.clip_id == info.clip_id]
             self.pending = deque(m for m in self.pending if m.clip_id != info.clip_id)
         if not batch:
+            self._report_end()
             return
         t0 = time.perf_counter()
         names = list(batch[0].point_names)
@@ -141,6 +156,7 @@ class HumanZmpEstimator(Node):
             self.zmp_out += 1
         self.busy_s += time.perf_counter() - t0
         self._visualize(batch[-1], positions[-1], info)
+        self._report_end()
 
     def _visualize(self, msg: MocapFrame, points: np.ndarray, info: ClipInfo) -> None:
         rate = float(self.get_parameter("visualization_rate_hz").value)

@@ -43,7 +43,7 @@ class KinematicMapper(Node):
         self.declare_parameter("zmp_method", "projection")
         self.declare_parameter("service_timeout_s", 120.0)
         self.declare_parameter("human_params", "")
-        self.declare_parameter("end_grace_s", 3.0)
+        self.declare_parameter("end_grace_s", 5.0)
         self.robot = RobotModel.load(self.get_parameter("robot").value)
         self.buffer = MocapFrameBuffer()
         self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
@@ -59,6 +59,7 @@ class KinematicMapper(Node):
         self.client = DynamicMappingClient(self, callback_group=ReentrantCallbackGroup())
         self._last_preview = 0.0
         self._end_info: ClipInfo | None = None  # END seen, frames still in flight
+        self._end_time = 0.0
         self._last_frame_time = time.monotonic()
         self._preview_request = None
         self._preview_wake = threading.Event()
@@ -82,6 +83,7 @@ class KinematicMapper(Node):
             # frames are in, or when none has come for end_grace_s.
             with self.lock:
                 self._end_info = info
+                self._end_time = time.monotonic()
             self._check_end()
 
     def _check_end(self) -> None:
@@ -90,7 +92,9 @@ class KinematicMapper(Node):
             if info is None or self.buffer.info is None or self.buffer.info.clip_id != info.clip_id:
                 return
             complete = len(self.buffer) >= info.frame_count
-            stalled = time.monotonic() - self._last_frame_time > float(self.get_parameter("end_grace_s").value)
+            # Quiet since END and since the last frame: what is missing is not coming.
+            quiet = time.monotonic() - max(self._last_frame_time, self._end_time)
+            stalled = quiet > float(self.get_parameter("end_grace_s").value)
             if not (complete or stalled):
                 return
             self._end_info = None
@@ -104,6 +108,9 @@ class KinematicMapper(Node):
             if not self.buffer.continues(msg):
                 # A new take (another clip, or the same one restarted): begin its buffer now,
                 # its START (on another topic) may still be on the way.
+                if len(self.buffer):
+                    self.get_logger().info(f"new take of '{msg.clip_id}' from frame {msg.frame_index}; "
+                                           f"dropping {len(self.buffer)} frames of the unfinished one")
                 self.buffer = MocapFrameBuffer()
                 self.buffer.reset(clip_id=msg.clip_id)
                 self.zmp_by_stamp.clear()

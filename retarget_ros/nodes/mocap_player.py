@@ -88,10 +88,11 @@ class MocapPlayer(Node):
             return
         loop = bool(self.get_parameter("loop").value)
         lap = 0
+        base_id = self.info.clip_id  # each lap is announced as base_id#lap
         # Sim time runs on across laps so that /clock never goes backwards.
         sim_t0 = float(self.get_parameter("lead_in_s").value)
         while not self._stop.is_set():
-            clip_id = self.info.clip_id if lap == 0 else f"{self.info.clip_id}#{lap}"
+            clip_id = base_id if lap == 0 else f"{base_id}#{lap}"
             self._announce(ClipInfo.EVENT_START, clip_id, sim_t0)
             wall_t0 = time.monotonic()
             paused_total = 0.0
