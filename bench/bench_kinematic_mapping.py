@@ -23,11 +23,11 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "test"))
 
-from _bench import report  # noqa: E402
+from _bench import report
 
-from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic  # noqa: E402
-from retarget_ros.robot_model import RobotModel  # noqa: E402
-from retarget_ros.zmp_trajectory import ZmpTrajectory  # noqa: E402
+from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
+from retarget_ros.robot_model import RobotModel
+from retarget_ros.zmp_trajectory import ZmpTrajectory
 
 
 def data_dir() -> Path | None:

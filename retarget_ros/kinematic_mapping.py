@@ -8,7 +8,8 @@ Stages (timed in ``report.timing_s``):
    sole centres = mid heel-toe, foot rotations 'foot_l/r', pelvis, shoulders/elbows/wrists,
    torso/head/hand rotations; zero-phase low-pass at ``options.filter_hz`` (8 Hz: mocap jitter
    would become huge robot accelerations); optional resampling to ``options.rate_hz``.
-2. ``support``: support phases + actor footprints (support_phases.detect_support).
+2. ``support``: support phases + actor footprints (support_phases.detect_support) from the
+   UNFILTERED heel and toe landmarks (the peaks of height and speed matter there).
 3. ``lower``: Eqs. 2-5 and the leg IK (lower_body.map_lower_body).
 4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body).
 5. ``zmp``: desired ZMP by projection (Eq. 6 + cubic blends, zmp_mapping.project_zmp); the
@@ -20,9 +21,11 @@ ankle height above that foot's floor level in stance (same "hip to sole" meaning
 ``RobotModel.leg_length``). Actor hip distance: median |hip_l - hip_r|.
 
 The report counts, never hides: joint position-limit violations (frame x joint entries), velocity
-violations (finite differences vs ``v_max``), unreachable leg-IK frames, frames where the pelvis
-was lowered for reach, spline clips, stance-foot slide and height above the floor, and the
-hand (wrist) position error vs the scaled actor target.
+violations (finite differences vs ``v_max``; the legs are not velocity-bounded, the arms, torso
+and head are), unreachable leg-IK frames (either leg off its target by > 1 mm / 0.01 rad, swing
+feet included), frames where the pelvis was lowered or moved for reach, spline clips, foot-yaw
+clamps, gliding-support frames, stance-foot slide and height above the floor (from whole-body FK),
+and the hand (wrist) position error vs the scaled actor target.
 """
 
 from __future__ import annotations
@@ -31,15 +34,25 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from .errors import InputError
-from .footprint import FEET, Footprint
-from .lower_body import HumanLowerBody, LowerBodyOptions, LowerBodyResult, map_lower_body
+from .footprint import FEET
+from .lower_body import (
+    HumanLowerBody,
+    LowerBodyOptions,
+    LowerBodyResult,
+    map_lower_body,
+)
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
-from .upper_body_ik import HumanUpperBody, UpperBodyOptions, UpperBodyResult, map_upper_body
+from .upper_body_ik import (
+    HumanUpperBody,
+    UpperBodyOptions,
+    UpperBodyResult,
+    map_upper_body,
+)
 from .zmp_mapping import nakaoka_zmp, project_zmp
 from .zmp_trajectory import ZmpTrajectory
 
@@ -77,6 +90,7 @@ class KinematicReport:
     swing_floor_clipped_frames: int = 0
     foot_yaw_clamped_footprints: int = 0
     foot_yaw_clamped_frames: int = 0
+    swing_tilt_capped_frames: int = 0
     glide_frames: int = 0
     pelvis_fixed_frames: int = 0
     pelvis_fix_max_m: float = 0.0
@@ -215,8 +229,8 @@ def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray
 def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
     """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
     re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
-    P = lambda x: _lowpass(x, rate, cutoff)  # noqa: E731
-    Rr = lambda x: _lowpass_rot(x, rate, cutoff)  # noqa: E731
+    P = lambda x: _lowpass(x, rate, cutoff)
+    Rr = lambda x: _lowpass_rot(x, rate, cutoff)
     lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
                         P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
                         None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
@@ -234,17 +248,19 @@ def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.nda
 
 
 def _resample_rot(R: np.ndarray | None, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray | None:
+    """Rotations at new times: element-wise linear interpolation re-orthonormalised (equal to slerp
+    to second order for the small frame-to-frame rotations of mocap; vectorised, fast)."""
     if R is None:
         return None
-    return Slerp(t_old, Rotation.from_matrix(R))(t_new).as_matrix()
+    return _orthonormalize(_resample_pos(R, t_old, t_new))
 
 
 def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):
     T = len(lower.pelvis_pos)
     t_old = np.arange(T) / rate
     t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
-    P = lambda x: _resample_pos(x, t_old, t_new)  # noqa: E731
-    Rr = lambda x: _resample_rot(x, t_old, t_new)  # noqa: E731
+    P = lambda x: _resample_pos(x, t_old, t_new)
+    Rr = lambda x: _resample_rot(x, t_old, t_new)
     lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
                         P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
                         None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
@@ -272,6 +288,7 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     lower_h, upper_h, rate = extract_actor(landmarks, source)
+    lower_raw = lower_h  # contact detection on the unfiltered feet (peaks of height/speed matter)
     if o.filter_hz:
         lower_h, upper_h = filter_actor(lower_h, upper_h, rate, o.filter_hz)
     T = len(lower_h.pelvis_pos)
@@ -283,13 +300,14 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     if len(zxy) != T:
         raise InputError(f"human ZMP has {len(zxy)} frames, the motion has {T}", source)
     if o.rate_hz and abs(o.rate_hz - rate) > 1e-6:
+        lower_raw, _, _ = resample_actor(lower_raw, upper_h, zxy, rate, o.rate_hz)
         lower_h, upper_h, zxy = resample_actor(lower_h, upper_h, zxy, rate, o.rate_hz)
         rate = float(o.rate_hz)
         T = len(lower_h.pelvis_pos)
     timing["extract"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    sup = detect_support(lower_h.sole_pos, lower_h.foot_R, rate, o.support, source, lower_h.contact_points)
+    sup = detect_support(lower_raw.sole_pos, lower_raw.foot_R, rate, o.support, source, lower_raw.contact_points)
     timing["support"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -339,6 +357,7 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     rep.swing_floor_clipped_frames = low.swing_floor_clipped_frames
     rep.foot_yaw_clamped_footprints = low.foot_yaw_clamped_footprints
     rep.foot_yaw_clamped_frames = low.foot_yaw_clamped_frames
+    rep.swing_tilt_capped_frames = low.swing_tilt_capped_frames
     rep.glide_frames = sup.glide_frames
     rep.pelvis_fixed_frames = low.pelvis_fixed_frames
     rep.pelvis_fix_max_m = low.pelvis_fix_max
@@ -369,3 +388,47 @@ def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float]
             slide = max(slide, float(np.hypot(p[0] - fp.position[0], p[1] - fp.position[1])))
             height = max(height, abs(float(p[2] - fp.position[2])))
     return slide, height
+
+
+def _main(argv=None) -> int:
+    """``python -m retarget_ros.kinematic_mapping CLIP [--robot g1] [--start F] [--stop F] [--rate HZ]``:
+    map one mocap file and print the report (actor ZMP: force-plate COP where loaded, else the
+    pelvis ground projection as a stand-in for the human model)."""
+    import argparse
+    import json
+
+    from .errors import RetargetError
+    from .human_skeleton import HumanLandmarks
+    from .importers import load_motion
+
+    ap = argparse.ArgumentParser(prog="python -m retarget_ros.kinematic_mapping")
+    ap.add_argument("clip")
+    ap.add_argument("--robot", default="g1")
+    ap.add_argument("--start", type=int, default=0)
+    ap.add_argument("--stop", type=int, default=None)
+    ap.add_argument("--rate", type=float, default=None)
+    ap.add_argument("--json", action="store_true", help="print the whole report as JSON")
+    a = ap.parse_args(argv)
+    try:
+        motion = load_motion(a.clip)
+        lm = HumanLandmarks.from_motion(motion)
+        stop = lm.frame_count if a.stop is None else min(a.stop, lm.frame_count)
+        zmp = lm.positions["pelvis"][:, :2].copy()
+        if motion.has_force_plates:
+            cop = motion.net_cop()[:, :2]
+            ok = np.all(np.isfinite(cop), axis=1)
+            zmp[ok] = cop[ok]
+        lm = lm.slice(a.start, stop)
+        res = map_kinematic(lm, RobotModel.load(a.robot), ZmpTrajectory(zmp[a.start:stop], lm.rate_hz, "proxy"),
+                            KinematicOptions(rate_hz=a.rate, clip=a.clip))
+    except RetargetError as exc:
+        print(f"error: {exc}")
+        return 2
+    print(res.report.summary())
+    if a.json:
+        print(json.dumps(res.report.as_dict(), indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

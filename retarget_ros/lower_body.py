@@ -16,7 +16,9 @@ documented in robot_model / kinematic_mapping):
   for the left support foot) in the support foot's heading frame, and
   ``r_z = k_z (r_z,h - r_init,h) + r_init,r`` with ``r_init,h`` the (robust) maximum of the actor's
   pelvis height and ``r_init,r`` the robot's initial pelvis height. In double support the mapped
-  pelvis relative to the previous and the next support foot are blended (smoothstep) over the phase.
+  pelvis relative to the previous and the next support foot are blended (smoothstep) over the phase;
+  the blend weight is then smoothed over ``switch_blend_s`` so quick support alternations do not
+  jerk the pelvis (both mappings agree up to the small scaling inconsistency, a few cm).
 * Orientations of the pelvis and the swing foot are kept as they are (stance feet are flat with
   the footprint heading), except that a foot's heading relative to the pelvis is limited to what
   the robot's hip yaw joint allows (and ``max_foot_yaw``); limited footprints / swing frames are
@@ -30,9 +32,13 @@ joint pelvis+legs least-squares solve finds (``pelvis_fix``; frames and the larg
 counted): the feet have priority over the pelvis, which the dynamic mapping
 re-plans anyway. Poses the IK still cannot reach are counted as unreachable, never silently clipped.
 
-Leg IK (:func:`leg_ik`): damped least squares on the 6-joint leg chain (its own small pinocchio
-model rooted at the pelvis) with warm start, joint limits enforced by projection; usually 1-3
-iterations per frame when warm-started.
+Leg IK (:func:`leg_ik`, :func:`leg_ik_trajectory`): Levenberg-Marquardt on the 6-joint leg chain
+(its own small pinocchio model rooted at the pelvis), warm-started, joint limits enforced by
+projection, steps that do not reduce the error rejected (unreachable targets stop at the nearest
+reachable pose instead of wandering); 1-3 iterations per frame when warm-started. Numerical rather
+than analytic: it serves both hip orders (G1 pitch-roll-yaw, Talos yaw-roll-pitch) and the G1's
+offset axes. A stance frame still off target is re-solved from the initial pose (escapes a knee
+trapped at its limit); the far-away solution is only taken when clearly better (``CONTINUITY``).
 """
 
 from __future__ import annotations
@@ -51,6 +57,7 @@ from .robot_model import RobotModel, as_se3, rot_z
 
 
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
+CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
 
 
 @dataclass
@@ -166,13 +173,16 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
         p_t = Rp.T @ (foot_pos[t] - pelvis_pos[t])
         R_t = Rp.T @ foot_R[t]
         q_prev = q
-        q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot,
-                                            max_iter if t == 0 else warm_iter, 1e-8)
-        if ep[t] > 10 * tol_pos or er[t] > 10 * tol_rot:  # warm start not enough: full effort
-            q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
+        n_it = max_iter if t == 0 else warm_iter
+        q, ep[t], er[t], it = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, n_it, 1e-8)
+        if ep[t] > 10 * tol_pos or er[t] > 10 * tol_rot:  # warm start not enough
+            if it >= n_it - 1:  # ran out of iterations (not stalled): full effort
+                q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
             if ep[t] > restart_pos and (restart_mask is None or restart_mask[t]):  # trapped (e.g. knee at a limit): restart
                 q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
-                if ep2 + ROT_WEIGHT * er2 < ep[t] + ROT_WEIGHT * er[t]:
+                # a far-away solution must be clearly better: CONTINUITY m per rad of joint jump
+                jump = float(np.max(np.abs(q2 - q_prev))) - float(np.max(np.abs(q - q_prev)))
+                if ep2 + ROT_WEIGHT * er2 + CONTINUITY * jump < ep[t] + ROT_WEIGHT * er[t]:
                     q, ep[t], er[t] = q2, ep2, er2
                 # never worse than holding the previous frame's angles
                 _, ep3, er3, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_prev, lo, hi, tol_pos, tol_rot, 0, 1e-8)
@@ -206,10 +216,12 @@ class LowerBodyOptions:
     k: tuple[float, float, float] | None = None  # (kx, ky, kz); None: l_robot / l_human for all
     hip_correction: bool = True  # account for the hip-distance difference laterally
     pelvis_max_percentile: float = 99.0  # r_init^human = this percentile of the pelvis height
-    max_reach_fraction: float = 0.97  # of the stretched hip->sole distance; pelvis lowered beyond
+    max_reach_fraction: float = 0.93  # of the stretched hip->sole distance; pelvis lowered beyond
     lowering_smooth_s: float = 0.3  # window for smoothing the pelvis lowering
     swing_min_height: float = 0.0  # swing soles are kept at least this high (m above the floor)
     swing_fade: float = 0.25  # fraction of the swing over which the actor's path shape fades in/out
+    swing_max_tilt: float | None = None  # rad: cap on the swing foot's tilt from horizontal (None: as the actor's)
+    switch_blend_s: float = 0.2  # the support-foot weight of the pelvis mapping is smoothed over ~this time
     max_foot_yaw: float = 1.2  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint
     foot_yaw_margin: float = 0.1  # rad kept from the yaw joint's limits
     pelvis_fix: bool = True  # move the pelvis where a stance foot cannot be reached (counted)
@@ -255,6 +267,7 @@ class LowerBodyResult:
     swing_floor_clipped_frames: int = 0
     foot_yaw_clamped_footprints: int = 0  # footprints whose heading was limited w.r.t. the pelvis
     foot_yaw_clamped_frames: int = 0  # swing frames likewise
+    swing_tilt_capped_frames: int = 0  # swing frames whose foot tilt was limited (swing_max_tilt)
     pelvis_fixed_frames: int = 0  # frames whose pelvis was moved so a stance foot is reachable
     pelvis_fix_max: float = 0.0  # m
     pelvis_fix_max_rot: float = 0.0  # rad
@@ -302,6 +315,22 @@ def map_footprints(human_fps: list[Footprint], k: np.ndarray, w_h: float, w_r: f
         pos[2] = 0.0
         out[i] = Footprint(fp.foot, fp.start_frame, fp.end_frame, pos, r_ref.yaw + (fp.yaw - h_ref.yaw))
     return [f for f in out if f is not None]
+
+
+def _cap_tilt(R: np.ndarray, max_tilt: float) -> int:
+    """In place: limit the angle between each foot's z axis and the vertical to ``max_tilt``,
+    keeping the heading (the rotation is shortened about its tilt axis). Returns frames changed."""
+    n = 0
+    for j in range(len(R)):
+        z = R[j][:, 2]
+        tilt = float(np.arccos(np.clip(z[2], -1.0, 1.0)))
+        if tilt > max_tilt:
+            axis = np.cross(z, [0.0, 0.0, 1.0])
+            na = np.linalg.norm(axis)
+            if na > 1e-9:
+                R[j] = pin.exp3(axis / na * (tilt - max_tilt)) @ R[j]
+                n += 1
+    return n
 
 
 def _support_segments(fp_idx: dict[str, np.ndarray]) -> np.ndarray:
@@ -354,26 +383,45 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     pel_z = k[2] * (rz_h - r_init_h) + r_init_r
 
     def pelvis_via(foot: str) -> np.ndarray:
+        """Pelvis xy mapped relative to this foot's footprint: the active one in stance; in swing
+        a smoothstep blend from the footprint it left to the one it lands on (continuous)."""
         out = np.full((T, 2), np.nan)
         idx = fp_idx[foot]
         sgn = 1.0 if foot == "left" else -1.0
-        for i in np.unique(idx[idx >= 0]):
-            frames = np.flatnonzero(idx == i)
+
+        def mapped(i, frames):
             hf, rf = h_fps[i], r_fps[i]
-            c, s = np.cos(hf.yaw), np.sin(hf.yaw)
+            c, s_ = np.cos(hf.yaw), np.sin(hf.yaw)
             d = human.pelvis_pos[frames, :2] - hf.position[:2]
-            lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+            lx, ly = c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1]
             rx = k[0] * lx
             ry = k[1] * (ly + sgn * w_h / 2) - sgn * w_r / 2 if o.hip_correction else k[1] * ly
             cr, sr = np.cos(rf.yaw), np.sin(rf.yaw)
-            out[frames, 0] = rf.position[0] + cr * rx - sr * ry
-            out[frames, 1] = rf.position[1] + sr * rx + cr * ry
+            return np.column_stack([rf.position[0] + cr * rx - sr * ry, rf.position[1] + sr * rx + cr * ry])
+
+        if not np.any(idx >= 0):
+            return out
+        for i in np.unique(idx[idx >= 0]):
+            frames = np.flatnonzero(idx == i)
+            out[frames] = mapped(i, frames)
+        from .support_phases import runs as _runs
+        for a, b in _runs(idx < 0):
+            frames = np.arange(a, b + 1)
+            ip = idx[a - 1] if a > 0 else -1
+            inx = idx[b + 1] if b < T - 1 else -1
+            if ip >= 0 and inx >= 0:
+                s_ = smoothstep((np.arange(len(frames)) + 1.0) / (len(frames) + 1.0))[:, None]
+                out[frames] = (1 - s_) * mapped(ip, frames) + s_ * mapped(inx, frames)
+            else:
+                out[frames] = mapped(ip if ip >= 0 else inx, frames)
         return out
 
     via = {f: pelvis_via(f) for f in FEET}
-    pel_xy = np.where((seg == 1)[:, None], via["left"], via["right"])
-    # double support: blend from the previous single-support foot to the next one
+    # weight of the left-foot mapping: 1 in left single support, 0 in right, smoothstep from the
+    # previous to the next support foot in double support; then smoothed in time so that quick
+    # alternations (short double supports, single -> single switches) do not jerk the pelvis
     from .support_phases import runs
+    wl = np.where(seg == 1, 1.0, 0.0)
     for a, b in runs(seg == 3):
         prev = {1: "left", 2: "right"}.get(int(seg[a - 1])) if a > 0 else None
         nxt = {1: "left", 2: "right"}.get(int(seg[b + 1])) if b < T - 1 else None
@@ -381,8 +429,15 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
         s = smoothstep((np.arange(n) + 0.5) / n)
         w_left_start = 0.5 if prev is None else (1.0 if prev == "left" else 0.0)
         w_left_end = 0.5 if nxt is None else (1.0 if nxt == "left" else 0.0)
-        wl = (1 - s) * w_left_start + s * w_left_end
-        pel_xy[a:b + 1] = wl[:, None] * via["left"][a:b + 1] + (1 - wl[:, None]) * via["right"][a:b + 1]
+        wl[a:b + 1] = (1 - s) * w_left_start + s * w_left_end
+    if o.switch_blend_s > 0:
+        from scipy.ndimage import gaussian_filter1d
+        wl = np.clip(gaussian_filter1d(wl, sigma=max(0.5, 0.5 * o.switch_blend_s * rate_hz / 2.0), mode="nearest"), 0.0, 1.0)
+    if np.any(np.isnan(via["left"])):
+        wl = np.where(np.isnan(via["left"][:, 0]), 0.0, wl)
+    if np.any(np.isnan(via["right"])):
+        wl = np.where(np.isnan(via["right"][:, 0]), 1.0, wl)
+    pel_xy = wl[:, None] * np.nan_to_num(via["left"]) + (1 - wl[:, None]) * np.nan_to_num(via["right"])
     pelvis_scaled = np.column_stack([pel_xy, pel_z])
 
     # ---- feet (Eq. 2 for the swing foot, fixed footprints in stance)
@@ -390,6 +445,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     foot_R = {f: np.empty((T, 3, 3)) for f in FEET}
     clipped = 0
     yaw_clamped = 0
+    tilt_capped = 0
     for f in FEET:
         other = "right" if f == "left" else "left"
         idx = fp_idx[f]
@@ -452,6 +508,10 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                     base = pin.exp3(s[j] * dR) @ R0
                     line = pin.exp3(s[j] * dRh) @ Rh[0]
                     Rs[j] = pin.exp3(fade[j] * pin.log3(Rh[j] @ line.T)) @ base
+            if o.swing_max_tilt is not None:
+                Rs = np.array(Rs, float)
+                tilted = _cap_tilt(Rs, o.swing_max_tilt)
+                tilt_capped += tilted
             pos = np.array(pos, float)
             low = pos[:, 2] < o.swing_min_height
             clipped += int(low.sum())
@@ -478,16 +538,16 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
         need = np.maximum(need, np.where(over, np.maximum(-v[:, 2] - vert_ok, 0.0), 0.0))
     lowered = int(np.count_nonzero(need > 1e-6))
     if lowered:
-        w = max(1, int(round(o.lowering_smooth_s * rate_hz)))
+        w = max(1, round(o.lowering_smooth_s * rate_hz))
         # running max then moving average: smooth and never less than needed
-        from scipy.ndimage import maximum_filter1d, uniform_filter1d
-        need_s = uniform_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), size=2 * w + 1, mode="nearest")
+        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+        need_s = gaussian_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), sigma=w / 3.0, mode="nearest")
         need_s = np.maximum(need_s, need)
         pel[:, 2] -= need_s
     res = LowerBodyResult(pel, pelvis_R, pelvis_scaled, foot_pos, foot_R, r_fps, k,
                           pelvis_lowered_frames=lowered, pelvis_lowered_max=float(need.max()) if T else 0.0,
                           swing_floor_clipped_frames=clipped, foot_yaw_clamped_footprints=n_fp_clamped,
-                          foot_yaw_clamped_frames=yaw_clamped)
+                          foot_yaw_clamped_frames=yaw_clamped, swing_tilt_capped_frames=tilt_capped)
     if solve_ik:
         stance = {f: fp_idx[f] >= 0 for f in FEET}
         for f in FEET:
@@ -571,10 +631,10 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
     return x, q
 
 
-def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: "LowerBodyOptions") -> bool:
+def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: LowerBodyOptions) -> bool:
     """Where a STANCE foot cannot be reached, move the pelvis (smoothly, in windows) so that it
     can; re-solve the legs there. Returns False when nothing was to fix."""
-    from scipy.ndimage import uniform_filter1d
+    from scipy.ndimage import gaussian_filter1d
     T = len(res.pelvis_pos)
     bad = _stance_bad(res, stance, 1e-3, 1e-2)
     if not bad.any():
@@ -593,7 +653,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         if nr > o.pelvis_fix_max_rad:
             d[3:] *= o.pelvis_fix_max_rad / nr
         delta[t] = d
-    pad = max(1, int(round(o.pelvis_fix_pad_s * rate_hz)))
+    pad = max(1, round(o.pelvis_fix_pad_s * rate_hz))
     from .support_phases import runs
     window = np.zeros(T, bool)
     for a, b in runs(bad):
@@ -605,8 +665,10 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         for j in range(6):
             kv = np.concatenate([[0.0], delta[ks, j], [0.0]])
             corr[a:b + 1, j] = np.interp(np.arange(a, b + 1), kt, kv)
-    sm = max(1, int(round(0.05 * rate_hz)))
-    corr = uniform_filter1d(corr, size=2 * sm + 1, axis=0, mode="nearest")
+    sm = max(1, round(0.05 * rate_hz))
+    corr = gaussian_filter1d(corr, sigma=float(sm), axis=0, mode="constant")
+    # the smoothing spreads the offset a little beyond the windows: widen them accordingly
+    window = window | (np.max(np.abs(corr), axis=1) > 1e-7)
     corr[~window] = 0.0
     for a, b in runs(window):  # the smoothing must not undo the needed offsets
         ks = np.flatnonzero(bad[a:b + 1]) + a
@@ -632,7 +694,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
             new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
                                        restart_mask=stance[f][sl])
 
-        def worst(errs):
+        def worst(errs, sl=sl):
             return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())
 
         before = worst({f: (res.leg_position_error[f][sl], res.leg_rotation_error[f][sl]) for f in FEET})

@@ -50,6 +50,7 @@ import sysconfig
 import xml.etree.ElementTree as ET
 from functools import lru_cache
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -154,7 +155,7 @@ class KinematicChain:
     that root frame. ``idx``: positions of the chain joints in ``RobotModel.joint_names``.
     """
 
-    def __init__(self, robot: "RobotModel", joint_names: list[str], root_frame: str, frames: dict[str, str]):
+    def __init__(self, robot: RobotModel, joint_names: list[str], root_frame: str, frames: dict[str, str]):
         self.joint_names = list(joint_names)
         self.idx = np.array([robot.joint_index[j] for j in joint_names], dtype=int)
         self.q_idx = self.idx + 7
@@ -221,12 +222,12 @@ class KinematicChain:
 class RobotModel:
     """A humanoid from its YAML config: pinocchio model (free-flyer base) + groups + geometry."""
 
-    _cache: dict[str, "RobotModel"] = {}
+    _cache: ClassVar[dict[str, RobotModel]] = {}
 
     # ---- construction ---------------------------------------------------------------------
 
     @classmethod
-    def load(cls, name_or_path: str | Path, cached: bool = True) -> "RobotModel":
+    def load(cls, name_or_path: str | Path, cached: bool = True) -> RobotModel:
         path = resolve_named("robots", str(name_or_path)).resolve()
         key = str(path)
         if cached and key in cls._cache:
@@ -252,7 +253,7 @@ class RobotModel:
         try:
             self.model: pin.Model = pin.buildModelFromUrdf(str(self.urdf_path), pin.JointModelFreeFlyer())
             self._fixed_model: pin.Model = pin.buildModelFromUrdf(str(self.urdf_path))
-        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+        except (RuntimeError, ValueError, OSError) as exc:  # what pinocchio's URDF parser raises
             raise ConfigError(f"{src}: cannot load URDF {self.urdf_path}: {exc}") from None
         m = self.model
         for jid in range(2, m.njoints):
@@ -362,7 +363,7 @@ class RobotModel:
         d = fm.createData()
         pin.framesForwardKinematics(fm, d, q)
         parent_joint = fm.parents[fm.getJointId(first_arm_joint)]
-        pj = lambda f: f.parentJoint if hasattr(f, "parentJoint") else f.parent  # noqa: E731
+        pj = lambda f: f.parentJoint if hasattr(f, "parentJoint") else f.parent
         root = next(i for i, f in enumerate(fm.frames) if f.type == pin.FrameType.BODY and pj(f) == parent_joint)
         R_rel = d.oMf[root].rotation.T @ d.oMf[fm.getFrameId(hand_frame)].rotation
         return R_rel.T
@@ -447,7 +448,7 @@ class RobotModel:
         m, d = self.model, self.model.createData()
         q0 = pin.neutral(m)
         pin.framesForwardKinematics(m, d, q0)
-        pos = lambda name: d.oMf[m.getFrameId(name)].translation.copy()  # noqa: E731
+        pos = lambda name: d.oMf[m.getFrameId(name)].translation.copy()
         hips = {s: pos(self.hip_frames[s]) for s in SIDES}
         soles0 = {s: d.oMf[self.sole_frame_ids[s]].translation.copy() for s in FEET}
         self.leg_length = float(np.mean([hips[s][2] - soles0[s][2] for s in SIDES]))
@@ -528,7 +529,7 @@ class RobotModel:
         if key not in self._chains:
             fm = self._fixed_model
             parent_joint = fm.parents[fm.getJointId(joint_names[0])]
-            pj = lambda f: f.parentJoint if hasattr(f, "parentJoint") else f.parent  # noqa: E731
+            pj = lambda f: f.parentJoint if hasattr(f, "parentJoint") else f.parent
             bodies = [f.name for f in fm.frames if f.type == pin.FrameType.BODY and pj(f) == parent_joint]
             if not bodies:
                 raise ConfigError(f"{self.config_path}: no body frame upstream of '{joint_names[0]}'")

@@ -116,7 +116,7 @@ def _clean_runs(contact: np.ndarray, min_stance: int, min_swing: int) -> np.ndar
 def foot_speed(position: np.ndarray, rate_hz: float, filter_s: float = 0.05) -> np.ndarray:
     v = np.gradient(position, 1.0 / rate_hz, axis=0)
     s = np.linalg.norm(v, axis=1)
-    return _moving_average(s, max(1, int(round(filter_s * rate_hz))))
+    return _moving_average(s, max(1, round(filter_s * rate_hz)))
 
 
 def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarray], rate_hz: float,
@@ -154,8 +154,8 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
         floor[f] = float(o.floor_z) if o.floor_z is not None else float(np.percentile(p[:, 2], o.floor_percentile))
         height[f] = np.min(hs, axis=0)
         speed[f] = np.min(vs, axis=0)
-        contact[f] = _clean_runs(down, max(1, int(round(o.min_stance_s * rate_hz))),
-                                 max(1, int(round(o.min_swing_s * rate_hz))))
+        contact[f] = _clean_runs(down, max(1, round(o.min_stance_s * rate_hz)),
+                                 max(1, round(o.min_swing_s * rate_hz)))
     notes: list[str] = []
     flight = ~(contact["left"] | contact["right"])
     if flight.all():
@@ -175,7 +175,7 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
             notes.append(f"{glided} frames with no foot at rest: the lower, gliding foot taken as support")
         flight = ~(contact["left"] | contact["right"])
     bridged = 0
-    max_bridge = int(round(o.max_bridge_s * rate_hz))
+    max_bridge = round(o.max_bridge_s * rate_hz)
     long_flights = []
     for a, b in runs(flight):
         n = b - a + 1

@@ -224,7 +224,6 @@ def map_upper_body(human: HumanUpperBody, robot: RobotModel, rate_hz: float,
         ch = robot.arm_chain(side)
         ch.fk(np.zeros(ch.n))
         sh_r = ch.position("shoulder")
-        R_hand_n = ch.pose("hand")[1]  # hand point axes at zero pose (root frame)
         ua = robot.upper_arm_length
         v_w = np.einsum("tij,tj->ti", RtT, human.wrist[side] - human.shoulder[side]) * ratio
         v_e = np.einsum("tij,tj->ti", RtT, human.elbow[side] - human.shoulder[side])

@@ -86,7 +86,7 @@ def blend_phase_changes(xy: np.ndarray, support: np.ndarray, rate_hz: float, ble
     T = len(xy)
     changes = np.flatnonzero(np.diff(support.astype(int)) != 0) + 1  # first frame of the new phase
     bounds = np.concatenate([[0], changes, [T]])
-    half = int(round(0.5 * blend_s * rate_hz))
+    half = round(0.5 * blend_s * rate_hz)
     for i, c in enumerate(changes):
         prev_len = bounds[i + 1] - bounds[i]
         next_len = bounds[i + 2] - bounds[i + 1]

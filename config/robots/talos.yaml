@@ -26,6 +26,7 @@
           sole_offset: [0.0, 0.0, 0.0]
         length: 0.21
         width: 0.13
+      # Arms: see g1.yaml. Talos' zero arm pose hangs straight down (hand_neutral = zeros).
       arms:
         left:
           joints: [arm_left_1_joint, arm_left_2_joint, arm_left_3_joint, arm_left_4_joint, arm_left_5_joint, arm_left_6_joint, arm_left_7_joint]
