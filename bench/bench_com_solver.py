@@ -14,12 +14,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from retarget_ros.com_solver import (
+from retarget_ros.com_solver import (  # noqa: E402
     ComSolverOverflowError,
     eq7_residual,
     solve_com,
     solve_com_recursive,
 )
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import report  # noqa: E402
 
 
 def clip(n, rate):
@@ -52,6 +55,7 @@ def main():
         p, z = clip(n, rate)
         tb, a = best_of(lambda p=p, z=z: solve_com(p, z, rate), 3 if n < 1_000_000 else 1)
         res = eq7_residual(a).max()
+        tr = None
         try:
             tr, b = best_of(lambda p=p, z=z: solve_com_recursive(p, z, rate), 1)
             diff = np.abs(a.com_xy - b.com_xy).max()
@@ -59,6 +63,9 @@ def main():
         except ComSolverOverflowError:
             rec = f"{'overflow':>14} {'-':>9} {'-':>14}"
         print(f"{n:9d} {tb:11.5f} {tb / n * 1e6:9.3f} {rec} {res:15.2e}")
+        report(f"com_solver_banded_n{n}", tb * 1e3, "ms", "O(n) tridiagonal")
+        report(f"com_solver_recursion_n{n}", None if tr is None else tr * 1e3, "ms",
+               "paper Eqs. 11-12 (null: overflows)")
     if not args.no_limit_search:
         lo, hi = 1_000, 100_000
         while hi - lo > 10:
@@ -72,6 +79,7 @@ def main():
         p, z = clip(lo, rate)
         a, b = solve_com(p, z, rate), solve_com_recursive(p, z, rate)
         pad = a.pad_frames
+        report("com_solver_recursion_limit", lo, "frames", f"at {rate:g} Hz")
         print(f"recursion limit at {rate:g} Hz: works up to n = {lo} clip frames ({(lo + 2 * pad) / rate:.1f} s padded), "
               f"overflows at n = {hi}; max |diff| to banded just below the limit: {np.abs(a.com_xy - b.com_xy).max():.2e} m")
         for frac in (0.5, 0.9, 0.99):

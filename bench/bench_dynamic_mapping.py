@@ -17,6 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic, sway_motion
 from retarget_ros.robot_model import RobotModel
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import report  # noqa: E402
+
 
 def main():
     ap = argparse.ArgumentParser()
@@ -41,6 +44,8 @@ def main():
             stages = ", ".join(f"{k} {v * 1e3:.0f}" for k, v in res.timings_s.items() if k != "total")
             print(f"{name:6s} feedback={'on ' if fb else 'off'} {T} frames: {best:.3f} s = {T / best:7.0f} frames/s, "
                   f"{res.iterations} iterations ({res.status}); stages [ms]: {stages}")
+            report(f"dynamic_mapping_{name}_feedback_{'on' if fb else 'off'}_fps", T / best, "frames/s",
+                   f"{T} frames sway, {res.iterations} iterations")
             print(f"        ZMP RMS {res.zmp_rms_error_m * 1e3:.2f} mm, min margin {res.zmp_min_margin_m * 1e3:.1f} mm, "
                   f"inside {res.zmp_in_support_fraction:.1%}, pelvis change/iter [mm] "
                   f"{[round(c * 1e3, 4) for c in res.pelvis_change_m]}")

@@ -23,6 +23,9 @@ from retarget_ros.human_model import (  # noqa: E402
 from retarget_ros.human_skeleton import from_motion  # noqa: E402
 from retarget_ros.importers import load_motion  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import report  # noqa: E402
+
 
 def main(argv: list[str]) -> int:
     data = Path(os.environ.get("RETARGET_DATA_DIR", "/work/shared/data"))
@@ -49,6 +52,8 @@ def main(argv: list[str]) -> int:
           f"p99 {np.percentile(lat_us, 99):.0f} us; output latency {est.latency_frames} frames "
           f"({est.latency_s * 1000:.0f} ms)")
 
+    report("human_zmp_streaming_push_p50", np.percentile(lat_us, 50), "us", path.name)
+    report("human_zmp_streaming_push_p99", np.percentile(lat_us, 99), "us", path.name)
     # offline
     reps = 20
     t0 = time.perf_counter()
@@ -67,6 +72,7 @@ def main(argv: list[str]) -> int:
         model_zmp(from_motion(motion), params.b, lm.mass_kg)
     dt = (time.perf_counter() - t0) / 5
     print(f"offline from_motion + model_zmp: {lm.frame_count / dt:,.0f} frames/s")
+    report("human_zmp_offline_fps", lm.frame_count / dt, "frames/s", "landmarks + model ZMP")
     return 0
 
 

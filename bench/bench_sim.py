@@ -21,6 +21,9 @@ from retarget_ros.perform import synthetic_sway_motion  # noqa: E402
 from retarget_ros.robot_model import RobotModel  # noqa: E402
 from retarget_ros.sim import SimRobot  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import report  # noqa: E402
+
 
 def bench(robot, motion, rate: float, seconds: float, controllers_on: bool = True) -> dict:
     sim = SimRobot(robot, rate)
@@ -61,6 +64,7 @@ def main() -> None:
             print(f"  {int(rate):3d} Hz ({r['substeps']} substep(s)), controllers {'on ' if on else 'off'}: RTF {r['rtf']:5.1f}  "
                   f"per tick: controller {r['us_ctrl']:6.0f} us, sim.step {r['us_step']:5.0f} us, sim.state {r['us_state']:4.0f} us"
                   + ("  FELL" if r["fell"] else ""))
+            report(f"sim_rtf_{int(rate)}hz_controllers_{'on' if on else 'off'}", r["rtf"], "x", "one process")
 
 
 if __name__ == "__main__":
