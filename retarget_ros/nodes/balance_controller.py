@@ -12,17 +12,16 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from retarget_msgs.msg import BalanceDebug, ClipInfo, RobotMotion as RobotMotionMsg, SimStatus
-from sensor_msgs.msg import Imu, JointState
+from retarget_msgs.msg import BalanceDebug, ClipInfo, RobotMotion as RobotMotionMsg
+from sensor_msgs.msg import JointState
 
 from ..balance.controller import BalanceController, load_gains
 from ..config import resolve_named
 from ..robot_model import RobotModel
 from ..ros import robot_io
-from ..ros.messages import robot_motion_from_msg, time_msg
+from ..ros.messages import time_msg
 from ..ros.metrics_topic import metrics_message, metrics_publisher
 from ..ros.node_runner import run_node
 from ..ros.qos import CONTROL, LATCHED
@@ -47,10 +46,8 @@ class BalanceControllerNode(Node):
         self.debug_pub = self.create_publisher(BalanceDebug, "/balance/debug", CONTROL)
         self.perf_pub = self.create_publisher(ClipInfo, "/performance/clip", LATCHED)
         self.metrics_pub = metrics_publisher(self)
-        parts = {"joints": (JointState, robot_io.JOINT_STATES), "imu": (Imu, robot_io.IMU),
-                 "left": (WrenchStamped, robot_io.WRENCH["left"]), "right": (WrenchStamped, robot_io.WRENCH["right"]),
-                 "zmp": (PointStamped, robot_io.ZMP), "status": (SimStatus, robot_io.STATUS)}
-        for key, (msg_type, topic) in parts.items():
+        for key in robot_io.TICK_PARTS:
+            msg_type, topic = robot_io.STATE_TOPICS[key]
             self.create_subscription(msg_type, topic, lambda m, k=key: self._on_part(k, m), CONTROL)
         self.create_subscription(Odometry, robot_io.ODOM, self._on_odom, CONTROL)
         self.create_subscription(RobotMotionMsg, "/stable_motion", self._on_motion, LATCHED)
@@ -64,10 +61,8 @@ class BalanceControllerNode(Node):
 
     # --- a new motion to perform -----------------------------------------------------------------
     def _on_motion(self, msg: RobotMotionMsg) -> None:
-        try:
-            motion = robot_motion_from_msg(msg)
-        except ValueError as exc:
-            self.get_logger().error(f"/stable_motion rejected: {exc}")
+        motion = robot_io.motion_from_msg_or_log(msg, self.get_logger())
+        if motion is None:
             return
         with self.lock:
             self.motion = motion

@@ -13,18 +13,16 @@ from __future__ import annotations
 import threading
 import time
 
-from geometry_msgs.msg import PointStamped, WrenchStamped
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from retarget_msgs.msg import RobotMotion as RobotMotionMsg, SimStatus
-from sensor_msgs.msg import Imu, JointState
+from retarget_msgs.msg import RobotMotion as RobotMotionMsg
+from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ..robot_model import RobotModel
 from ..ros import robot_io
-from ..ros.messages import robot_motion_from_msg, time_msg
+from ..ros.messages import time_msg
 from ..ros.node_runner import run_node
 from ..ros.qos import CONTROL, LATCHED, PREVIEW
 from ..ros.skeleton_markers import stick_figure
@@ -44,11 +42,7 @@ class RobotBridge(Node):
         self.rate = float(self.get_parameter("control_rate_hz").value)
         self.lockstep = bool(self.get_parameter("lockstep").value)
         self.sim = SimRobot(self.robot, self.rate)
-        types = {"joints": JointState, "imu": Imu, "left": WrenchStamped, "right": WrenchStamped, "zmp": PointStamped,
-                 "odom": Odometry, "status": SimStatus}
-        topics = {"joints": robot_io.JOINT_STATES, "imu": robot_io.IMU, "left": robot_io.WRENCH["left"],
-                  "right": robot_io.WRENCH["right"], "zmp": robot_io.ZMP, "odom": robot_io.ODOM, "status": robot_io.STATUS}
-        self.pubs = {k: self.create_publisher(types[k], topics[k], CONTROL) for k in types}
+        self.pubs = {k: self.create_publisher(t, topic, CONTROL) for k, (t, topic) in robot_io.STATE_TOPICS.items()}
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.get_parameter("publish_clock").value else None
         self.viz_pub = self.create_publisher(MarkerArray, "/visualization/robot", PREVIEW)
         self.create_subscription(JointState, robot_io.COMMANDS, self._on_command, CONTROL)
@@ -72,10 +66,8 @@ class RobotBridge(Node):
         self._publish_state()
 
     def _on_motion(self, msg: RobotMotionMsg) -> None:
-        try:
-            motion = robot_motion_from_msg(msg)
-        except ValueError as exc:
-            self.get_logger().error(f"/stable_motion rejected: {exc}")
+        motion = robot_io.motion_from_msg_or_log(msg, self.get_logger())
+        if motion is None:
             return
         with self.lock:
             self.state = self.sim.reset(motion.q_full(0))

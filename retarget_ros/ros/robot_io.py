@@ -28,8 +28,25 @@ ZMP = "/robot/zmp"
 ODOM = "/robot/odom"
 STATUS = "/robot/status"
 COMMANDS = "/robot/joint_commands"
+# Every message the bridge publishes per tick: key -> (type, topic).
+STATE_TOPICS = {
+    "joints": (JointState, JOINT_STATES), "imu": (Imu, IMU), "left": (WrenchStamped, WRENCH["left"]),
+    "right": (WrenchStamped, WRENCH["right"]), "zmp": (PointStamped, ZMP), "odom": (Odometry, ODOM),
+    "status": (SimStatus, STATUS),
+}
 # The set of messages the controller needs for one tick.
 TICK_PARTS = ("joints", "imu", "left", "right", "zmp", "status")
+
+
+def motion_from_msg_or_log(msg, logger, topic: str = "/stable_motion"):
+    """The RobotMotion of a message, or None after logging why it was rejected."""
+    from .messages import robot_motion_from_msg
+
+    try:
+        return robot_motion_from_msg(msg)
+    except ValueError as exc:
+        logger.error(f"{topic} rejected: {exc}")
+        return None
 
 
 def stamp_key(stamp) -> int:

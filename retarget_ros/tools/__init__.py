@@ -35,6 +35,21 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
                              "default); discovery is always limited to localhost")
 
 
+def add_group(subparsers, name: str, help_text: str, build) -> argparse.ArgumentParser:
+    """A tool's command group under the project CLI: ``build(parser)`` adds its subcommands."""
+    parser = subparsers.add_parser(name, help=help_text)
+    build(parser)
+    return parser
+
+
+def run_group(prog: str, build, argv: list[str] | None = None) -> int:
+    """A tool's command group on its own (``python -m retarget_ros.tools.NAME ...``)."""
+    parser = argparse.ArgumentParser(prog=prog)
+    build(parser)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
 def domain_id_of(args: argparse.Namespace) -> int | None:
     return getattr(args, "domain_id", None)
 

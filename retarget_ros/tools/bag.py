@@ -62,7 +62,7 @@ import yaml
 
 from retarget_ros import bagio
 from retarget_ros.errors import InputError
-from retarget_ros.tools import (
+from retarget_ros.tools import (add_group, run_group,
     RosSession,
     adapted_qos,
     add_common_options,
@@ -571,16 +571,11 @@ def build(parser: argparse.ArgumentParser) -> None:
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``bag`` command group to an argparse subparsers object."""
-    parser = subparsers.add_parser("bag", help="record, inspect and play bags")
-    build(parser)
-    return parser
+    return add_group(subparsers, "bag", "record, inspect and play bags", build)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="retarget-ros bag")
-    build(parser)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return run_group("retarget-ros bag", build, argv)
 
 
 if __name__ == "__main__":

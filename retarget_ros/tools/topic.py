@@ -35,7 +35,7 @@ import time
 from typing import Any
 
 from retarget_ros.errors import InputError
-from retarget_ros.tools import (
+from retarget_ros.tools import (add_group, run_group,
     RosSession,
     adapted_qos,
     add_common_options,
@@ -445,16 +445,11 @@ def build(parser: argparse.ArgumentParser) -> None:
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``topic`` command group to an argparse subparsers object."""
-    parser = subparsers.add_parser("topic", help="inspect topics (list, info, echo, hz)")
-    build(parser)
-    return parser
+    return add_group(subparsers, "topic", "inspect topics (list, info, echo, hz)", build)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="retarget-ros topic")
-    build(parser)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return run_group("retarget-ros topic", build, argv)
 
 
 if __name__ == "__main__":
