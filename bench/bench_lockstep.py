@@ -2,7 +2,7 @@
 lockstep (every tick: bridge -> 7 sensor messages -> controller -> command -> bridge).
 
 Run: .venv/bin/python bench/bench_lockstep.py [--seconds 5] [--rates 200 500] [--quick]
-Uses ROS domain 80, localhost discovery. Target (issue 7): at least 200 Hz control.
+Uses ROS domain 77, localhost discovery. Target (issue 7): at least 200 Hz control.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def main() -> int:
     motion.clip = "bench_sway"
     on = {"pelvis_zmp": True, "orientation": True, "foot_impedance": True}
     for rate in args.rates:
-        m = perform_in_graph(motion, args.robot, on, control_rate_hz=rate, lockstep=True, domain_id=80,
+        m = perform_in_graph(motion, args.robot, on, control_rate_hz=rate, lockstep=True, domain_id=77,
                              timeout_s=300, echo_logs=False)
         sim_s = m["ticks"] / rate
         rtf = sim_s / m["wall_time_s"]
