@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from retarget_msgs.msg import ClipInfo, MocapFrame
@@ -127,6 +128,10 @@ class MocapPlayer(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=self.info.header.stamp))
         self.clip_pub.publish(self.info)
+        if event == ClipInfo.EVENT_START:
+            # Subscribers hold the START before the first frame is sent, so they see a new take
+            # begin before its frames (each node handles the clip topic ahead of the frames).
+            self.clip_pub.wait_for_all_acked(Duration(seconds=1.0))
 
     def close(self) -> None:
         self._stop.set()
