@@ -88,6 +88,34 @@ def test_player_with_empty_bag_folder(tmp_path, domain_id):
         graph.stop()
 
 
+@pytest.mark.parametrize("name,content,expected", [
+    ("corrupt.c3d", b"\x02P" + bytes(range(256)) * 8, "corrupt.c3d"),
+    ("take.xyz", b"hello", "take.xyz"),
+    ("fake_bag.mcap", bytes(range(256)) * 8, "fake_bag.mcap"),
+])
+def test_player_with_bad_source_names_it_and_others_keep_running(tmp_path, domain_id, name, content, expected):
+    bad = tmp_path / name
+    bad.write_bytes(content)
+    graph = Graph(graph_nodes(["mocap_player", "dynamic_mapping_service"], source=str(bad)), domain_id=domain_id,
+                  echo_logs=False)
+    graph.start()
+    try:
+        with pytest.raises(NodeDied) as info:
+            graph.wait(timeout=60)
+        assert info.value.name == "mocap_player"
+        log = "\n".join(graph.logs["mocap_player"])
+        assert "error:" in log and expected in log and "Traceback" not in log, log
+        assert graph.alive()["dynamic_mapping_service"]
+    finally:
+        graph.stop()
+
+
+def test_fit_human_needs_force_plates(data_dir, tmp_path, ros_env):
+    res = _cli(["fit-human", str(data_dir / "dance" / "cmu_60_01_salsa.bvh"), "-o", str(tmp_path / "x.yaml")], ros_env)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "force plate" in res.stderr.lower(), res.stderr
+
+
 # --- the service -----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
