@@ -17,7 +17,9 @@ def cmd_graph(args) -> int:
     from .orchestrator import Graph, NodeDied, install_stop_signals
 
     nodes = graph_nodes(args.nodes.split(",") if args.nodes else None, source=args.source, robot=args.robot)
-    graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=args.use_sim_time, log_dir=args.log_dir)
+    # With the player in the graph its /clock is the graph's time, unless told otherwise.
+    sim_time = args.use_sim_time if args.use_sim_time is not None else any(n.name == "mocap_player" for n in nodes)
+    graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=sim_time, log_dir=args.log_dir)
     install_stop_signals()
     print(f"starting {len(nodes)} nodes on ROS domain {graph.domain_id} (localhost only): "
           f"{', '.join(n.name for n in nodes)}", flush=True)
@@ -108,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--source", help="bag or mocap file for the player")
     g.add_argument("--robot", default="g1")
     g.add_argument("--domain-id", type=int, default=None)
-    g.add_argument("--use-sim-time", action="store_true")
+    g.add_argument("--use-sim-time", action=argparse.BooleanOptionalAction, default=None,
+                   help="nodes follow /clock (default: on when the mocap player is in the graph)")
     g.add_argument("--until", choices=["clip-end", "forever"], default="clip-end")
     g.add_argument("--timeout", type=float, default=None)
     g.add_argument("--ready-timeout", type=float, default=30.0)

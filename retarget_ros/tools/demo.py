@@ -96,7 +96,8 @@ def run_demo(args) -> int:
     out.mkdir(parents=True)
     nodes = graph_nodes(None, source=str(source), robot=args.robot,
                         overrides={"mocap_player": {"rate": args.rate, "autostart": False}})
-    graph = Graph(nodes, domain_id=args.domain_id, log_dir=out / "logs")
+    # Replay convention: the player's /clock drives every node's ROS time (use_sim_time).
+    graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=True, log_dir=out / "logs")
     install_stop_signals()
     progress = Progress()
     progress.say(f"{len(nodes)} nodes on ROS domain {graph.domain_id} (localhost only), clip {source}, robot {args.robot}")
