@@ -132,38 +132,59 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     return ClipResult(clip, robot_model.name, metrics, motion, landmarks, human_zmp, kin, dyn, nak, perf)
 
 
-def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict) -> dict:
-    """The metrics.json of a clip (the one definition; the graph's report uses it too)."""
-    m = dyn.motion
-    rep = kin.report
-    out = {
+def dynamic_figures(dyn) -> dict:
+    """The dynamic mapping's figures under the names the service response uses."""
+    return {"zmp_min_margin_m": dyn.zmp_min_margin_m, "zmp_in_support_fraction": dyn.zmp_in_support_fraction,
+            "zmp_rms_error_m": dyn.zmp_rms_error_m, "pelvis_rms_to_scaled_actor_m": dyn.pelvis_rms_to_scaled_actor_m,
+            "iterations": dyn.iterations, "converged": dyn.converged}
+
+
+def performance_figures(perf) -> dict:
+    """A PerformResult's figures under the names the balance-controller node publishes."""
+    return {"fell": perf.fell, "fall_reason": perf.fall_reason if perf.fell else "",
+            "zmp_in_support_fraction": perf.zmp_inside_fraction, "measured_zmp_min_margin_m": perf.min_margin,
+            "zmp_rms_error_m": perf.zmp_rms, "joint_tracking_rms_rad": perf.joint_rms}
+
+
+def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinematic: dict, dynamic: dict,
+                     nakaoka: dict | None, performance: dict | None, timings: dict) -> dict:
+    """The metrics.json of a clip: the one definition, for ``convert`` and for the graph's report.
+    ``kinematic`` is KinematicReport.as_dict(); the others as dynamic_figures / performance_figures."""
+    perf = performance or {}
+    num = lambda v: None if v is None else float(v)  # noqa: E731
+    return {
         "clip": clip,
         "robot": robot,
-        "frames": int(m.frame_count),
-        "rate_hz": float(m.rate_hz),
-        "duration_s": float(m.duration_s),
-        "fell": bool(perf.fell) if perf is not None else None,
-        "fall_reason": (perf.fall_reason if perf is not None and perf.fell else ""),
-        "zmp_in_support_fraction": float(perf.zmp_inside_fraction) if perf is not None else None,
-        "zmp_min_margin_m": float(dyn.zmp_min_margin_m),
-        "planned_zmp_in_support_fraction": float(dyn.zmp_in_support_fraction),
-        "planned_zmp_rms_to_desired_m": float(dyn.zmp_rms_error_m),
-        "zmp_rms_error_m": float(perf.zmp_rms) if perf is not None else None,
-        "measured_zmp_min_margin_m": float(perf.min_margin) if perf is not None else None,
-        "joint_tracking_rms_rad": float(perf.joint_rms) if perf is not None else None,
-        "pelvis_rms_to_scaled_actor_m": float(dyn.pelvis_rms_to_scaled_actor_m),
-        "pelvis_rms_to_scaled_actor_nakaoka_m": float(nak.pelvis_rms_to_scaled_actor_m) if nak is not None else None,
-        "dynamic_mapping_iterations": int(dyn.iterations),
-        "dynamic_mapping_converged": bool(dyn.converged),
-        "joint_limit_violations": int(rep.position_limit_violations),
-        "joint_velocity_violations": int(rep.velocity_limit_violations),
-        "stance_foot_slide_max_m": float(rep.stance_slide_max_m),
-        "stance_foot_height_max_m": float(rep.stance_height_max_m),
-        "hand_error_mean_mm": float(rep.hand_error_mean_mm),
-        "hand_error_p95_mm": float(rep.hand_error_p95_mm),
+        "frames": int(frames),
+        "rate_hz": float(rate_hz),
+        "duration_s": float(frames) / float(rate_hz),
+        "fell": None if performance is None else bool(perf["fell"]),
+        "fall_reason": perf.get("fall_reason", ""),
+        "zmp_in_support_fraction": num(perf.get("zmp_in_support_fraction")),
+        "zmp_min_margin_m": num(dynamic.get("zmp_min_margin_m")),
+        "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
+        "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),
+        "zmp_rms_error_m": num(perf.get("zmp_rms_error_m")),
+        "measured_zmp_min_margin_m": num(perf.get("measured_zmp_min_margin_m")),
+        "joint_tracking_rms_rad": num(perf.get("joint_tracking_rms_rad")),
+        "pelvis_rms_to_scaled_actor_m": num(dynamic.get("pelvis_rms_to_scaled_actor_m")),
+        "pelvis_rms_to_scaled_actor_nakaoka_m": num((nakaoka or {}).get("pelvis_rms_to_scaled_actor_m")),
+        "dynamic_mapping_iterations": dynamic.get("iterations"),
+        "joint_limit_violations": kinematic.get("position_limit_violations"),
+        "joint_velocity_violations": kinematic.get("velocity_limit_violations"),
+        "stance_foot_slide_max_m": num(kinematic.get("stance_slide_max_m")),
+        "stance_foot_height_max_m": num(kinematic.get("stance_height_max_m")),
+        "hand_error_mean_mm": num(kinematic.get("hand_error_mean_mm")),
+        "hand_error_p95_mm": num(kinematic.get("hand_error_p95_mm")),
         "timings_s": {k: float(v) for k, v in timings.items()},
     }
-    return out
+
+
+def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict) -> dict:
+    m = dyn.motion
+    return assemble_metrics(clip, robot, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
+                            None if nak is None else dynamic_figures(nak),
+                            None if perf is None else performance_figures(perf), timings)
 
 
 def write_clip_outputs(result: ClipResult, out_dir: str | Path) -> Path:

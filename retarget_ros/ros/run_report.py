@@ -90,32 +90,15 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
         except RuntimeError as exc:  # no offscreen GL on this machine: the rest of the report stands
             say(f"image strip skipped: {exc}")
 
-    perf = stage_metrics.get("performance", {})
-    kin = stage_metrics.get("kinematic_mapping", {})
-    dyn = stage_metrics.get("dynamic_mapping", {})
-    metrics = {
-        "clip": info.clip_id, "robot": robot_name, "frames": stable.frame_count, "rate_hz": stable.rate_hz,
-        "duration_s": stable.duration_s, "fell": perf.get("fell"), "fall_reason": perf.get("fall_reason", ""),
-        "zmp_in_support_fraction": perf.get("zmp_in_support_fraction"),
-        "zmp_min_margin_m": dyn.get("zmp_min_margin_m"),
-        "planned_zmp_in_support_fraction": dyn.get("zmp_in_support_fraction"),
-        "planned_zmp_rms_to_desired_m": dyn.get("zmp_rms_error_m"),
-        "zmp_rms_error_m": perf.get("zmp_rms_error_m"),
-        "measured_zmp_min_margin_m": perf.get("measured_zmp_min_margin_m"),
-        "joint_tracking_rms_rad": perf.get("joint_tracking_rms_rad"),
-        "pelvis_rms_to_scaled_actor_m": dyn.get("pelvis_rms_to_scaled_actor_m"),
-        "pelvis_rms_to_scaled_actor_nakaoka_m": nakaoka_info.get("pelvis_rms_to_scaled_actor_m"),
-        "dynamic_mapping_iterations": dyn.get("iterations"),
-        "joint_limit_violations": kin.get("position_limit_violations"),
-        "joint_velocity_violations": kin.get("velocity_limit_violations"),
-        "stance_foot_slide_max_m": kin.get("stance_slide_max_m"),
-        "stance_foot_height_max_m": kin.get("stance_height_max_m"),
-        "hand_error_mean_mm": kin.get("hand_error_mean_mm"),
-        "hand_error_p95_mm": kin.get("hand_error_p95_mm"),
-        "timings_s": _stage_timings(stamps, kin, dyn),
-        "figures": [p.name for p in made],
-        "output_bag": "run_bag",
-    }
+    from ..pipeline import assemble_metrics
+
+    metrics = assemble_metrics(info.clip_id, robot_name, stable.frame_count, stable.rate_hz,
+                               stage_metrics.get("kinematic_mapping", {}), stage_metrics.get("dynamic_mapping", {}),
+                               nakaoka_info, stage_metrics.get("performance"),
+                               _stage_timings(stamps, stage_metrics.get("kinematic_mapping", {}),
+                                              stage_metrics.get("dynamic_mapping", {})))
+    metrics["figures"] = [p.name for p in made]
+    metrics["output_bag"] = "run_bag"
     return metrics
 
 
