@@ -13,7 +13,6 @@ import json
 import math
 import os
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -83,86 +82,15 @@ def rss_bytes(pid: int) -> int | None:
 
 
 class Participant:
-    """This bench process's own ROS participant (own context), spun in a background thread or not.
+    """This bench process's own ROS participant: the project's GraphProbe (own context, localhost
+    discovery, explicit domain id), spun in a background thread unless ``spin_thread=False``."""
 
-    Also usable as the ``probe`` of ``Graph.wait_ready`` (node_names / wait_for_graph_change)."""
+    def __new__(cls, domain_id: int, name: str = "bench_participant", spin_thread: bool = True):
+        from retarget_ros.tools.graph_probe import GraphProbe
 
-    def __init__(self, domain_id: int, name: str = "bench_participant", spin_thread: bool = True):
-        from retarget_ros.ros_env import apply_ros_environment
-
-        apply_ros_environment(domain_id)  # LOCALHOST discovery + explicit domain id, before rclpy starts
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.rclpy = rclpy
-        self.domain_id = domain_id
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = None
-        if spin_thread:
-            self._thread = threading.Thread(target=self._spin, daemon=True, name=f"spin-{name}")
-            self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001, S110 - the executor was shut down by close()
-            pass
-
-    # --- Graph.wait_ready probe interface ------------------------------------------------------
-    def node_names(self) -> set[str]:
-        return {n for n, _ns in self.node.get_node_names_and_namespaces()}
-
-    def wait_for_graph_change(self, timeout_s: float) -> None:
-        if self._thread is None:
-            self.executor.spin_once(timeout_sec=timeout_s)
-        else:
-            # rclpy has no wait on graph events: discovery is processed by the spin thread.
-            time.sleep(timeout_s)
-
-    # --- helpers --------------------------------------------------------------------------------
-    def wait_until(self, cond, timeout_s: float, what: str, poll_s: float = 0.02) -> None:
-        """Discovery has no event in rclpy: poll cond() until true or raise TimeoutError."""
-        deadline = time.monotonic() + timeout_s
-        while not cond():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"{what} not within {timeout_s:.0f} s")
-            if self._thread is None:
-                self.executor.spin_once(timeout_sec=poll_s)
-            else:
-                time.sleep(poll_s)
-
-    def call_trigger(self, service: str, timeout_s: float = 15.0) -> str:
-        from std_srvs.srv import Trigger
-
-        client = self.node.create_client(Trigger, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                raise RuntimeError(f"service {service} not available after {timeout_s:.0f} s")
-            future = client.call_async(Trigger.Request())
-            done = threading.Event()
-            future.add_done_callback(lambda _f: done.set())
-            if self._thread is None:
-                self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-            elif not done.wait(timeout_s):
-                raise RuntimeError(f"service {service} did not answer within {timeout_s:.0f} s")
-            res = future.result()
-            if res is None or not res.success:
-                raise RuntimeError(f"service {service} refused: {getattr(res, 'message', 'no answer')}")
-            return res.message
-        finally:
-            self.node.destroy_client(client)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        probe = GraphProbe(domain_id, name=name, threads=1, spin_thread=spin_thread)
+        probe.domain_id = domain_id
+        return probe
 
 
 def wait_stable(count_fn, expected: int, timeout_s: float = 5.0, quiet_s: float = 0.5) -> float:

@@ -1,6 +1,7 @@
-"""A small rclpy participant for the orchestrator and tools: watches the ROS graph, calls
+"""A small rclpy participant for the orchestrator, tools and benches: watches the ROS graph, calls
 services, subscribes and records. Its executor spins in a background thread, so every wait here
-is on an event, and heavy topics (a recorder) are served while the caller waits."""
+is on an event and heavy topics (a recorder) are served while the caller waits; with
+``spin_thread=False`` the caller spins (a latency bench that wants no second thread)."""
 
 from __future__ import annotations
 
@@ -10,20 +11,26 @@ from ..ros_env import apply_ros_environment
 
 
 class GraphProbe:
-    def __init__(self, domain_id: int | None = None, name: str = "retarget_graph_probe", threads: int = 2):
+    def __init__(self, domain_id: int | None = None, name: str = "retarget_graph_probe", threads: int = 2,
+                 spin_thread: bool = True):
         apply_ros_environment(domain_id)
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
         self._rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        if threads > 1:
+            self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        else:
+            self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True, name=f"spin-{name}")
-        self._thread.start()
+        self._thread = None
+        if spin_thread:
+            self._thread = threading.Thread(target=self._spin, daemon=True, name=f"spin-{name}")
+            self._thread.start()
 
     def _spin(self) -> None:
         try:
@@ -37,7 +44,20 @@ class GraphProbe:
     def wait_for_graph_change(self, timeout_s: float) -> None:
         # rclpy has no wait on graph events (ros2/rclpy#929; its own wait_for_node polls too):
         # the caller looks again after this bounded pause while discovery runs in the spin thread.
-        threading.Event().wait(timeout_s)
+        if self._thread is None:
+            self.executor.spin_once(timeout_sec=timeout_s)
+        else:
+            threading.Event().wait(timeout_s)
+
+    def wait_until(self, cond, timeout_s: float, what: str, poll_s: float = 0.02) -> None:
+        """For conditions with no event in rclpy (discovery, matching): look until cond() holds."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{what} not within {timeout_s:.0f} s")
+            self.wait_for_graph_change(poll_s)
 
     def call_trigger(self, service: str, timeout_s: float = 10.0) -> str:
         """Call a std_srvs/Trigger service; returns its message or raises RuntimeError."""
@@ -57,7 +77,9 @@ class GraphProbe:
     def wait_future(self, future, timeout_s: float, what: str):
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout_s):
+        if self._thread is None:
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        if not done.wait(0 if self._thread is None else timeout_s):
             raise RuntimeError(f"{what} did not answer within {timeout_s:.0f} s")
         return future.result()
 
@@ -73,4 +95,5 @@ class GraphProbe:
         self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
