@@ -18,10 +18,19 @@ Iteration k (Fig. 4):
 4. pelvis change of iteration k: ``pelvis_change_m[k] = mean_t |d_t|`` (metres, the clip's
    summed pelvis xy change divided by the frame count); converged when below ``epsilon_m``.
 
-Optional (``zmp_feedback=True``, not in the paper): after each iteration the multibody ZMP of the
-motion is computed and the ZMP fed to the pendulum solver is corrected by the multibody error
+ZMP feedback (``zmp_feedback``, not in the paper, ON by default since the real-clip measurements;
+False gives the paper's iteration): after each iteration the multibody ZMP of the motion is
+computed and the ZMP fed to the pendulum solver is corrected by the multibody error
 (p_in += p_des - p_multibody), which removes the pendulum-model error (angular momentum of the
-limbs, leg mass) from the result.
+limbs, leg mass) from the result. On the real clips (G1, first 3 s of the salsa) the planned ZMP
+inside the support went 60 % -> 89 %; the G1 sole is only 5 cm wide, so the ~2-7 cm pendulum
+error alone puts the ZMP outside in single support.
+
+Optional final smoothing (off by default, measured no better): ``smooth_pelvis_hz`` (low-pass of
+the whole pelvis correction: wrong in general, the pelvis must cancel fast limb CoM motion;
+breaks the arm-swing case), ``smooth_swing_hz`` (low-pass of the swing legs' angles; the
+kinematic mapping already does it), ``smooth_accel_above`` (treat pelvis-acceleration outliers
+like unreached frames; the leg re-fit adds spikes).
 
 Feet: by default (``foot_targets='fk'``) the soles the input's joint angles actually give are
 kept, so a kinematic leg-IK miss is not "repaired" by dragging the legs; 'motion' tracks the
@@ -72,7 +81,7 @@ class DynamicOptions:
     epsilon_m: float = 1e-4  # convergence: mean per-frame pelvis xy change in one iteration (m)
     max_iterations: int = 20
     newton_steps: int = 1  # Newton steps of the kinematic resolution per iteration
-    zmp_feedback: bool = False  # correct the pendulum input by the multibody ZMP error (not in the paper)
+    zmp_feedback: bool = True  # correct the pendulum input by the multibody ZMP error (not in the paper; was False)
     feedback_gain: float = 1.0
     feedback_start_m: float = 2e-3  # feed back only once 95 % of the frames step the pelvis by less than this (m)
     feedback_tol_m: float = 5e-4  # with feedback: also converged only when the mean ZMP correction is below this
@@ -86,6 +95,10 @@ class DynamicOptions:
     foot_priority: float = 1e3  # sole residual vs CoM error weight in the pelvis step (matters only at joint limits)
     smooth_constrained_s: float = 0.03  # Gaussian sigma (s) smoothing the pelvis correction around frames the legs could not follow (0: off)
     reach_fraction: float = 0.99  # keep hip-ankle distance <= this x the stretched-leg length (pelvis xy limited)
+    smooth_accel_above: float | None = None  # m/s^2 (off: measured worse, the leg re-fit adds spikes): frames whose output pelvis xy acceleration exceeds this are smoothed like unreached ones (None: off)
+    smooth_pelvis_hz: float | None = None  # final zero-phase low-pass of the whole pelvis xy correction, legs re-fitted (off: the pelvis must cancel fast limb CoM motion)
+    smooth_swing_hz: float | None = None  # final low-pass of the swing legs' angles (stance frames kept; None: off)
+    smooth_swing_ramp_s: float = 0.2
     clamp_joint_limits: bool = True
     ground_z: float = 0.0
     gravity: float = GRAVITY
@@ -606,6 +619,14 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
         t0 = time.perf_counter()
         # CoM of the last evaluation (before the last, sub-millimetre step): unreached frames stand out
         bad = np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > 2e-3
+        if opt.smooth_accel_above:
+            # single-frame kinks of the per-frame resolution (step caps, active-set switches): the
+            # pelvis xy acceleration of the output far above that of the input
+            acc = np.zeros(T)
+            acc_in = np.zeros(T)
+            acc[1:-1] = np.linalg.norm(np.diff(q[:, 0:2], 2, axis=0), axis=1) * rate * rate
+            acc_in[1:-1] = np.linalg.norm(np.diff(pelvis_in, 2, axis=0), axis=1) * rate * rate
+            bad |= acc > np.maximum(opt.smooth_accel_above, 2.0 * acc_in)
         if bad.any() and not bad.all():
             from scipy.ndimage import gaussian_filter1d
 
@@ -618,6 +639,28 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
             for _ in range(3):
                 kin.evaluate(q)
                 _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt)
+        timings["resolution"] += time.perf_counter() - t0
+
+    # ---- not in the paper: the per-frame resolution (step caps, reach limits, joint limits) leaves
+    # kinks in the pelvis path, and the swing legs re-solved on unreachable swing soles jump between
+    # nearest-reachable poses; both become metres of multibody-ZMP spikes. Low-pass the whole pelvis
+    # correction, re-fit the legs, then low-pass the swing legs' angles (stance angles untouched).
+    if (opt.smooth_pelvis_hz or opt.smooth_swing_hz) and status != "diverged" and T >= 16:
+        t0 = time.perf_counter()
+        from .lower_body import _lowpass, smooth_swing_joints
+
+        if opt.smooth_pelvis_hz:
+            q[:, 0:2] = pelvis_in + _lowpass(q[:, 0:2] - pelvis_in, rate, opt.smooth_pelvis_hz)
+            for _ in range(3):
+                kin.evaluate(q)
+                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt)
+        if opt.smooth_swing_hz:
+            sup_codes = np.asarray(motion.support)
+            for k, bit in enumerate((1, 2)):
+                stance_k = (sup_codes & bit) > 0
+                q[:, leg_q[k]] = smooth_swing_joints(q[:, leg_q[k]], stance_k, rate, opt.smooth_swing_hz,
+                                                     opt.smooth_swing_ramp_s, lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6])
+        kin.evaluate(q)
         timings["resolution"] += time.perf_counter() - t0
 
     # ---- output and metrics

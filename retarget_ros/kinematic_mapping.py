@@ -11,7 +11,10 @@ Stages (timed in ``report.timing_s``):
 2. ``support``: support phases + actor footprints (support_phases.detect_support) from the
    UNFILTERED heel and toe landmarks (the peaks of height and speed matter there).
 3. ``lower``: Eqs. 2-5 and the leg IK (lower_body.map_lower_body).
-4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body).
+4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body), then (not in the paper,
+   ``upper_filter_hz`` 5 Hz, None: off) a zero-phase low-pass of those joint angles: the
+   knot-to-knot IK convergence gives the arms ~1000 rad/s^2 at the clip start and near limits
+   (metres of multibody-ZMP error). The hand error is reported before this filter.
 5. ``zmp``: desired ZMP by projection (Eq. 6 + cubic blends, zmp_mapping.project_zmp); the
    Nakaoka baseline is computed too (``result.zmp_nakaoka``).
 6. ``verify``: whole-body FK of the result for the report (limits, slide, floor height).
@@ -68,6 +71,7 @@ class KinematicOptions:
     zmp_clamp: bool = True
     rate_hz: float | None = None  # resample the actor motion to this rate first (None: as is)
     filter_hz: float | None = 8.0  # zero-phase low-pass (Butterworth, 2nd order) of the actor landmarks; None: off
+    upper_filter_hz: float | None = 5.0  # zero-phase low-pass of the upper-body joint angles after the IK (not in the paper; None: off)
     verify: bool = True  # whole-body FK checks for the report
     clip: str = ""
 
@@ -316,6 +320,12 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
 
     t0 = time.perf_counter()
     up = map_upper_body(upper_h, robot, rate, o.upper)
+    if o.upper_filter_hz:
+        # knot-to-knot IK convergence at the clip start and near limits gives the arms accelerations
+        # of ~1000 rad/s^2 (metres of multibody-ZMP error); the low-pass keeps the motion, drops those
+        for g in up.q:
+            ch_lo, ch_hi = robot.q_lower[up.joint_ids[g]], robot.q_upper[up.joint_ids[g]]
+            up.q[g] = np.clip(_lowpass(up.q[g], rate, o.upper_filter_hz), ch_lo, ch_hi)
     timing["upper"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -369,6 +379,13 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     rep.double_support_fraction = float(np.mean(sup.support == 3))
     rep.bridged_flight_frames = sup.bridged_frames
     rep.notes = list(sup.notes)
+    if low.step_clamped_footprints:
+        rep.notes.append(f"{low.step_clamped_footprints} footprints placed closer to the other foot than Eq. 2 gives "
+                         "(the actor's stance is wider/longer than the robot's legs allow)")
+    if low.squat_limited_frames:
+        rep.notes.append(f"pelvis descent limited in {low.squat_limited_frames} frames (up to "
+                         f"{1000 * low.squat_limited_max:.0f} mm above the scaled actor): the actor squats deeper than "
+                         f"the robot's legs reach with the feet flat")
     if o.verify:
         slide, height = stance_errors(robot, motion)
         rep.stance_slide_max_m, rep.stance_height_max_m = slide, height

@@ -39,6 +39,28 @@ reachable pose instead of wandering); 1-3 iterations per frame when warm-started
 than analytic: it serves both hip orders (G1 pitch-roll-yaw, Talos yaw-roll-pitch) and the G1's
 offset axes. A stance frame still off target is re-solved from the initial pose (escapes a knee
 trapped at its limit); the far-away solution is only taken when clearly better (``CONTINUITY``).
+
+Deviations from the paper for the real clips (each with its option; None/False/0 turns it off):
+
+* ``max_foot_yaw`` 0.6 rad (was 1.2): the dancers' turned-out feet put the G1 ankle roll at its
+  limit in double support, which locks the pelvis (the dynamic mapping cannot move the CoM).
+* ``max_step_lateral`` / ``max_step_forward``: a footprint's offset from the other foot's is
+  limited to hip distance + 0.5 leg length laterally, 0.9 leg length forward (splits, very wide
+  squats); counted in ``step_clamped_footprints`` and the report notes.
+* ``min_pelvis_height_fraction`` 0.8: the pelvis descent (Eq. 5) is limited by a smooth floor at
+  0.8 x the initial pelvis height (the salsa squat at 5.5-7.5 s goes to 40 %); counted
+  (``squat_limited_frames``, notes). The reach lowering below still wins where a leg needs it.
+* ``pre_smooth_pelvis_hz`` 4 Hz: zero-phase low-pass of the mapped pelvis (position, rotation)
+  before the IK (the lowering never undone); ``pelvis_fix_smooth_s`` 0.1 s (was 0.05 s: the fix
+  windows gave pelvis angular accelerations of ~140 rad/s^2), with a second round of the
+  narrow 0.05 s windows for stance frames the wide ones leave unreachable (feet first).
+* ``smooth_swing_hz`` 2 Hz: the swing legs' joint angles are low-passed (stance frames unchanged,
+  matched at lift-off/touch-down over ``smooth_swing_ramp_s``; :func:`smooth_swing_joints`): on
+  unreachable swing targets (leg kicked beyond the hip limits) the IK jumps between nearest
+  reachable poses (thousands of rad/s^2). The swing sole then differs from the Eq. 2 path
+  (it was unreachable there anyway); ``smooth_swing_only_unreachable`` limits it to those frames.
+* Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
+  ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
 """
 
 from __future__ import annotations
@@ -219,10 +241,11 @@ class LowerBodyOptions:
     max_reach_fraction: float = 0.93  # of the stretched hip->sole distance; pelvis lowered beyond
     lowering_smooth_s: float = 0.3  # window for smoothing the pelvis lowering
     swing_min_height: float = 0.0  # swing soles are kept at least this high (m above the floor)
+    swing_clearance_m: float | None = None  # (measured: no fewer falls, so off) mid-swing clearance of the sole's lowest point, added as a smooth bump (None/0: off)
     swing_fade: float = 0.25  # fraction of the swing over which the actor's path shape fades in/out
     swing_max_tilt: float | None = None  # rad: cap on the swing foot's tilt from horizontal (None: as the actor's)
     switch_blend_s: float = 0.2  # the support-foot weight of the pelvis mapping is smoothed over ~this time
-    max_foot_yaw: float = 1.2  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint
+    max_foot_yaw: float = 0.6  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint (was 1.2: turned-out dance stances put the G1 ankle roll at its limit)
     foot_yaw_margin: float = 0.1  # rad kept from the yaw joint's limits
     pelvis_fix: bool = True  # move the pelvis where a stance foot cannot be reached (counted)
     pelvis_fix_passes: int = 3
@@ -233,7 +256,19 @@ class LowerBodyOptions:
     pelvis_fix_rotation: bool = True  # the fix may also tilt/turn the pelvis
     pelvis_fix_rot_weight: float = 0.05  # regularisation of the pelvis rotation offset (per rad)
     pelvis_fix_max_rad: float = 0.35
+    max_step_lateral: float | None = 0.5  # footprint offset from the other foot's: |lateral| <= hip distance + this x leg length (None: off)
+    max_step_forward: float | None = 0.9  # ... |forward| <= this x leg length (None: off)
+    min_pelvis_height_fraction: float | None = 0.8  # pelvis kept above this x the robot's initial pelvis height (smooth floor; None: off)
+    min_pelvis_height_smooth_m: float = 0.02  # width of the smooth floor
+    pelvis_fix_max_up_m: float | None = None  # cap on RAISING the pelvis in the fix (None: no cap); raising straightens the other knee
     pelvis_fix_pad_s: float = 0.15  # the offset ramps in and out over this time around the frames that need it
+    # ---- post-IK smoothing (not in the paper; see the module docstring). None/0: off
+    smooth_pelvis_hz: float | None = None  # zero-phase low-pass of the final pelvis (after the fix), legs re-solved (off: the fix window smoothing below does it)
+    pre_smooth_pelvis_hz: float | None = 4.0  # zero-phase low-pass of the mapped pelvis (Eqs. 3-5 + lowering) before the leg IK
+    pelvis_fix_smooth_s: float = 0.1  # Gaussian sigma of the pelvis-fix offsets (was 0.05 s: kinks of tens of rad/s^2)
+    smooth_swing_hz: float | None = 2.0  # zero-phase low-pass of the swing legs' joint angles (stance frames untouched)
+    smooth_swing_only_unreachable: bool = False  # True: only around swing frames whose target the leg cannot reach (a low-pass of every swing flattens short steps' foot clearance)
+    smooth_swing_ramp_s: float = 0.2  # the swing angles are matched to the stance angles at lift-off / touch-down over this time
 
 
 @dataclass
@@ -272,6 +307,9 @@ class LowerBodyResult:
     pelvis_fix_max: float = 0.0  # m
     pelvis_fix_max_rot: float = 0.0  # rad
     pelvis_correction: np.ndarray | None = None  # (T,6) total offset (translation, rotation vector) of the pelvis fix
+    step_clamped_footprints: int = 0  # footprints moved closer to the other foot (max_step_lateral / max_step_forward)
+    squat_limited_frames: int = 0  # frames whose pelvis was kept above min_pelvis_height_fraction (actor squats deeper)
+    squat_limited_max: float = 0.0  # m: the largest such raise
 
 
 def _wrap(a):
@@ -283,8 +321,14 @@ def _local(yaw: float, v: np.ndarray) -> np.ndarray:
 
 
 def map_footprints(human_fps: list[Footprint], k: np.ndarray, w_h: float, w_r: float, hip_correction: bool = True,
-                   origin: np.ndarray | None = None) -> list[Footprint]:
-    """Robot footprints from the human's (Eq. 2 applied to footprints, chained)."""
+                   origin: np.ndarray | None = None, max_lateral: float | None = None,
+                   max_forward: float | None = None, clamped: list | None = None) -> list[Footprint]:
+    """Robot footprints from the human's (Eq. 2 applied to footprints, chained).
+
+    ``max_lateral`` / ``max_forward`` (not in the paper; None: off): the offset of a footprint
+    from its reference footprint of the other foot, in that footprint's heading frame, is limited
+    to these (|lateral|, |forward|, m): the actors' splits and very wide squats are wider than a
+    robot leg's roll range allows. Indices of limited footprints are appended to ``clamped``."""
     fps = sorted(human_fps, key=lambda f: (f.start_frame, f.foot))
     out: list[Footprint | None] = [None] * len(fps)
     for i, fp in enumerate(fps):
@@ -311,6 +355,14 @@ def map_footprints(human_fps: list[Footprint], k: np.ndarray, w_h: float, w_r: f
         if hip_correction and fp.foot != h_ref.foot:
             sgn = 1.0 if fp.foot == "left" else -1.0
             s[1] = k[1] * (d[1] - sgn * w_h) + sgn * w_r
+        if fp.foot != h_ref.foot and (max_lateral is not None or max_forward is not None):
+            s0 = s.copy()
+            if max_lateral is not None:
+                s[1] = float(np.clip(s[1], -max_lateral, max_lateral))
+            if max_forward is not None:
+                s[0] = float(np.clip(s[0], -max_forward, max_forward))
+            if clamped is not None and np.any(np.abs(s - s0) > 1e-9):
+                clamped.append(i)
         pos = r_ref.position + rot_z(r_ref.yaw) @ s
         pos[2] = 0.0
         out[i] = Footprint(fp.foot, fp.start_frame, fp.end_frame, pos, r_ref.yaw + (fp.yaw - h_ref.yaw))
@@ -363,7 +415,11 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             n_fp_clamped += 1
         h_fps.append(Footprint(fp.foot, fp.start_frame, fp.end_frame, fp.position.copy(), py + rel_c))
     human_fps = h_fps
-    r_fps = map_footprints(human_fps, k, w_h, w_r, o.hip_correction)
+    fp_clamped: list = []
+    r_fps = map_footprints(human_fps, k, w_h, w_r, o.hip_correction,
+                           max_lateral=None if o.max_step_lateral is None else w_r + o.max_step_lateral * robot.leg_length,
+                           max_forward=None if o.max_step_forward is None else o.max_step_forward * robot.leg_length,
+                           clamped=fp_clamped)
     fp_idx = {f: np.full(T, -1, int) for f in FEET}
     for i, fp in enumerate(h_fps):
         fp_idx[fp.foot][fp.start_frame:fp.end_frame + 1] = i
@@ -381,6 +437,18 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     r_init_h = float(np.percentile(rz_h, o.pelvis_max_percentile))
     r_init_r = robot.pelvis_height_initial
     pel_z = k[2] * (rz_h - r_init_h) + r_init_r
+    squat_limited, squat_max = 0, 0.0
+    if o.min_pelvis_height_fraction:
+        # not in the paper: the actor's deep squats (salsa 5.5-7.5 s: pelvis at 40 % of standing)
+        # are beyond the robot's knee/ankle ranges with the feet flat; the pelvis descent is limited
+        # to this fraction of the initial height by a smooth (C-infinity) floor, counted in the notes
+        z_floor = o.min_pelvis_height_fraction * r_init_r
+        wdt = max(o.min_pelvis_height_smooth_m, 1e-6)
+        z_new = z_floor + wdt * np.logaddexp(0.0, (pel_z - z_floor) / wdt)
+        z_new = np.maximum(z_new, pel_z)
+        squat_limited = int(np.count_nonzero(z_new - pel_z > 1e-3))
+        squat_max = float(np.max(z_new - pel_z)) if T else 0.0
+        pel_z = z_new
 
     def pelvis_via(foot: str) -> np.ndarray:
         """Pelvis xy mapped relative to this foot's footprint: the active one in stance; in swing
@@ -513,6 +581,14 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                 tilted = _cap_tilt(Rs, o.swing_max_tilt)
                 tilt_capped += tilted
             pos = np.array(pos, float)
+            if o.swing_clearance_m and has0 and has1:
+                # not in the paper: a smooth lift (zero height and velocity at both contacts) so the
+                # swing sole clears the floor even where the actor barely lifts it (scraping
+                # swing feet trip the simulated robot); the sole's lowest point (tilted foot) counts
+                bump = 0.5 * (1.0 - np.cos(2.0 * np.pi * tau))
+                tilt = np.arccos(np.clip(np.asarray(Rs)[:, 2, 2], -1.0, 1.0))
+                lowest = pos[:, 2] - 0.5 * robot.foot_length * np.sin(tilt)
+                pos[:, 2] += bump * np.maximum(o.swing_clearance_m - np.maximum(lowest, 0.0), 0.0)
             low = pos[:, 2] < o.swing_min_height
             clipped += int(low.sum())
             pos[low, 2] = o.swing_min_height
@@ -544,10 +620,17 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
         need_s = gaussian_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), sigma=w / 3.0, mode="nearest")
         need_s = np.maximum(need_s, need)
         pel[:, 2] -= need_s
+    if o.pre_smooth_pelvis_hz:
+        pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
+        if lowered:  # the low-pass must not undo the lowering the reach needs
+            pel[:, 2] = np.minimum(pel[:, 2], pelvis_scaled[:, 2] - need)
+        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
     res = LowerBodyResult(pel, pelvis_R, pelvis_scaled, foot_pos, foot_R, r_fps, k,
                           pelvis_lowered_frames=lowered, pelvis_lowered_max=float(need.max()) if T else 0.0,
                           swing_floor_clipped_frames=clipped, foot_yaw_clamped_footprints=n_fp_clamped,
-                          foot_yaw_clamped_frames=yaw_clamped, swing_tilt_capped_frames=tilt_capped)
+                          foot_yaw_clamped_frames=yaw_clamped, swing_tilt_capped_frames=tilt_capped,
+                          squat_limited_frames=squat_limited, squat_limited_max=squat_max,
+                          step_clamped_footprints=len(fp_clamped))
     if solve_ik:
         stance = {f: fp_idx[f] >= 0 for f in FEET}
         for f in FEET:
@@ -560,7 +643,125 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             for _ in range(o.pelvis_fix_passes):
                 if not _pelvis_fix_pass(robot, res, stance, rate_hz, o):
                     break
+            if o.pelvis_fix_smooth_s > 0.05 and _stance_bad(res, stance, 1e-3, 1e-2).any():
+                # what the wide windows left: the original narrow (0.05 s) windows, stance feet first
+                from dataclasses import replace as _replace
+                o_narrow = _replace(o, pelvis_fix_smooth_s=0.05)
+                for _ in range(o.pelvis_fix_passes):
+                    if not _pelvis_fix_pass(robot, res, stance, rate_hz, o_narrow):
+                        break
+        if o.smooth_pelvis_hz or o.smooth_swing_hz:
+            smooth_legs(robot, res, stance, rate_hz, o)
     return res
+
+
+def _lowpass(x: np.ndarray, rate: float, cutoff: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth low-pass along axis 0 (returned as is if too short)."""
+    from scipy.signal import butter, filtfilt
+
+    x = np.asarray(x, float)
+    if len(x) < 16 or cutoff >= 0.45 * rate:
+        return x.copy()
+    b, a = butter(2, cutoff / (0.5 * rate))
+    flat = x.reshape(len(x), -1)
+    out = filtfilt(b, a, flat, axis=0, padtype="odd", padlen=min(int(rate / cutoff), len(x) - 1))
+    return out.reshape(x.shape)
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    U, _, Vt = np.linalg.svd(R)
+    D = np.ones((len(R), 3))
+    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
+    return np.einsum("tij,tj,tjk->tik", U, D, Vt)
+
+
+def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.ndarray], rate_hz: float,
+                o: LowerBodyOptions) -> None:
+    """In place: (1) zero-phase low-pass of the pelvis position and orientation (the reach fix and
+    the support-switch blends leave kinks that become pelvis accelerations of tens of rad/s^2)
+    and the legs re-solved on the fixed footprints; a frame whose stance foot the smoothed pelvis
+    no longer reaches keeps the unsmoothed pelvis and legs (blended in over a short window);
+    (2) the swing legs' joint angles low-passed in joint space, faded in after lift-off and out
+    before touch-down, so unreachable swing targets (leg kicked beyond the hip limits) do not
+    make the joints jump between nearest-reachable solutions. Stance frames are not changed by (2)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from .support_phases import runs
+
+    T = len(res.pelvis_pos)
+    if T < 16:
+        return
+    if o.smooth_pelvis_hz:
+        pel = _lowpass(res.pelvis_pos, rate_hz, o.smooth_pelvis_hz)
+        Rp = _orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
+        new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
+                                    restart_mask=stance[f]) for f in FEET}
+        worse = np.zeros(T, bool)
+        for f in FEET:
+            _, ep, er, _ = new[f]
+            old = res.leg_position_error[f] + ROT_WEIGHT * res.leg_rotation_error[f]
+            worse |= stance[f] & (ep + ROT_WEIGHT * er > np.maximum(2e-3, old + 1e-3))
+        if worse.any():  # keep the unsmoothed pelvis there (blended), re-solve
+            w = np.clip(gaussian_filter1d(worse.astype(float), 0.05 * rate_hz, mode="nearest") * 3.0, 0.0, 1.0)
+            w = np.maximum(w, worse)
+            pel = (1 - w[:, None]) * pel + w[:, None] * res.pelvis_pos
+            Rp = _orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
+            new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
+                                        restart_mask=stance[f]) for f in FEET}
+        res.pelvis_pos = pel
+        res.pelvis_R = Rp
+        for f in FEET:
+            q, ep, er, ok = new[f]
+            res.leg_q[f], res.leg_position_error[f], res.leg_rotation_error[f], res.unreachable[f] = q, ep, er, ~ok
+    if o.smooth_swing_hz:
+        for f in FEET:
+            ch = robot.leg_chain(f)
+            where = None
+            if o.smooth_swing_only_unreachable:
+                where = res.unreachable[f] & ~stance[f]
+                if not where.any():
+                    continue
+            res.leg_q[f] = smooth_swing_joints(res.leg_q[f], stance[f], rate_hz, o.smooth_swing_hz,
+                                               o.smooth_swing_ramp_s, ch.q_lower, ch.q_upper, where)
+
+
+def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutoff_hz: float, ramp_s: float,
+                        lo: np.ndarray | None = None, hi: np.ndarray | None = None,
+                        where: np.ndarray | None = None) -> np.ndarray:
+    """Leg angles (T, n) with the SWING frames (``~stance``) replaced by a zero-phase low-pass of
+    the whole trajectory, offset so that they meet the unchanged stance angles at lift-off and
+    touch-down (the offsets fade out into the swing over ``ramp_s``, zero slope at the contact).
+    Stance frames are returned unchanged; the result is clipped to [lo, hi]. ``where`` (T,) bool:
+    apply the smoothing only around these frames (blended in over ``ramp_s``), elsewhere keep ``q``."""
+    from .support_phases import runs
+
+    q = np.asarray(q, float)
+    T = len(q)
+    stance = np.asarray(stance, bool)
+    if T < 16 or stance.all() or not cutoff_hz:
+        return q.copy()
+    ramp = max(2.0, ramp_s * rate_hz)
+    q_lp = _lowpass(q, rate_hz, cutoff_hz)
+    out = q.copy()
+    for a, b in runs(~stance):
+        k = np.arange(a, b + 1)
+        L = min(ramp, b - a + 2.0)
+        seg = q_lp[a:b + 1].copy()
+        if a > 0:
+            seg += (q[a - 1] - q_lp[a - 1]) * (1.0 - smoothstep((k - (a - 1)) / L))[:, None]
+        if b < T - 1:
+            seg += (q[b + 1] - q_lp[b + 1]) * (1.0 - smoothstep(((b + 1) - k) / L))[:, None]
+        out[a:b + 1] = seg
+    if where is not None:
+        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+        wm = maximum_filter1d(np.asarray(where, bool).astype(float), size=int(2 * ramp + 1), mode="nearest")
+        w = np.clip(gaussian_filter1d(wm, 0.25 * ramp, mode="nearest") * 2.0, 0.0, 1.0)
+        w[stance] = 0.0
+        out = q + w[:, None] * (out - q)
+    if lo is not None and hi is not None:
+        out = np.clip(out, lo, hi)
+    return out
 
 
 def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: float, tol_rot: float) -> np.ndarray:
@@ -575,7 +776,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray, targets: dict, q0: dict,
-                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15):
+                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf):
     """Pelvis offset (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
     box-bounded Gauss-Newton: feet on their targets (weighted: stance 1, swing small), the offsets
     regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad)."""
@@ -587,6 +788,7 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
     sl = {"left": slice(6, 6 + chains["left"].n), "right": slice(6 + chains["left"].n, n)}
     lo = np.concatenate([np.full(6, -np.inf)] + [chains[f].q_lower for f in FEET])
     hi = np.concatenate([np.full(6, np.inf)] + [chains[f].q_upper for f in FEET])
+    hi[2] = max_up  # how far the pelvis may be raised
     for _ in range(iters):
         R = pin.exp3(x[3:]) @ R_pel
         RT = R.T
@@ -645,7 +847,8 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         d, _ = _joint_pelvis_solve(robot, res.pelvis_pos[t], res.pelvis_R[t],
                                    {f: (res.foot_pos[f][t], res.foot_R[f][t]) for f in FEET},
                                    {f: res.leg_q[f][t] for f in FEET}, w, o.pelvis_fix_weight,
-                                   o.pelvis_fix_rot_weight if o.pelvis_fix_rotation else 1e6)
+                                   o.pelvis_fix_rot_weight if o.pelvis_fix_rotation else 1e6,
+                                   max_up=np.inf if o.pelvis_fix_max_up_m is None else o.pelvis_fix_max_up_m)
         d = d * o.pelvis_fix_overshoot
         nd, nr = np.linalg.norm(d[:3]), np.linalg.norm(d[3:])
         if nd > o.pelvis_fix_max_m:
@@ -665,7 +868,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         for j in range(6):
             kv = np.concatenate([[0.0], delta[ks, j], [0.0]])
             corr[a:b + 1, j] = np.interp(np.arange(a, b + 1), kt, kv)
-    sm = max(1, round(0.05 * rate_hz))
+    sm = max(1, round(o.pelvis_fix_smooth_s * rate_hz))
     corr = gaussian_filter1d(corr, sigma=float(sm), axis=0, mode="constant")
     # the smoothing spreads the offset a little beyond the windows: widen them accordingly
     window = window | (np.max(np.abs(corr), axis=1) > 1e-7)

@@ -5,6 +5,11 @@ bridge/controller nodes make: ``cmd, dbg = controller.update(t, sim.state()); si
 through the whole clip, with ``settle_before_s`` holding the first frame and ``settle_after_s``
 holding the last, and returns a :class:`PerformResult` with the metrics and time series.
 
+A clip that starts in motion (pelvis faster than 0.05 m/s at frame 0, e.g. FunctionalWalk, the
+salsa) is entered moving by default (``moving_start='auto'``, not in the paper): the simulation
+starts at frame 0 with the motion's velocity and no settle hold ('never' restores the hold); one
+that ends in motion (a trimmed clip) gets no settle hold after its last frame (``moving_end``).
+
 Metrics (over the ticks with at least one foot loaded, clip + settles):
 
 * ``fell``/``fall_time``/``fall_reason`` (SimRobot's fall detection: base height or a non-foot
@@ -95,8 +100,16 @@ class PerformResult:
 def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict | None = None,
             control_rate_hz: float = 500.0, disturbances=None, settle_before_s: float = 0.5,
             settle_after_s: float = 0.5, sim: SimRobot | None = None, sim_params: dict | None = None,
-            velocity_feedforward: bool = True) -> PerformResult:
-    """Run ``motion`` on ``robot`` in MuJoCo with the balance controller (see module doc)."""
+            velocity_feedforward: bool = True, moving_start: str = "auto", moving_end: str = "auto") -> PerformResult:
+    """Run ``motion`` on ``robot`` in MuJoCo with the balance controller (see module doc).
+
+    ``moving_start`` (not in the paper): 'auto' (default) -- a clip that starts in motion (pelvis
+    faster than 0.05 m/s at frame 0, e.g. mid-walk) is entered moving: the simulation starts from
+    frame 0 WITH the motion's velocity and no settle hold (holding a moving frame still and then
+    releasing it at full speed is an impact that topples the robot); 'never': always hold frame 0
+    for ``settle_before_s`` from rest (the old behaviour); 'always': always enter moving.
+    ``moving_end`` likewise for the end: 'auto' drops ``settle_after_s`` when the last frame still
+    moves (a trimmed clip: holding it is a sudden stop, not part of the clip); 'never' keeps it."""
     dist = Disturbances.of(disturbances)
     if isinstance(robot, str):
         from .robot_model import RobotModel
@@ -111,13 +124,21 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
         sim.scale_body_mass(dist.mass_body or torso, dist.mass_factor)
     ctrl = BalanceController(robot, motion, gains, enabled)
     dt = 1.0 / control_rate_hz
+    v0 = _initial_velocity(motion, robot) if motion.frame_count >= 2 else None
+    moving = v0 is not None and (moving_start == "always" or (moving_start == "auto" and np.linalg.norm(v0[:3]) > 0.05))
+    if moving:
+        settle_before_s = 0.0
+    if moving_end == "auto" and motion.frame_count >= 2:
+        v_end = (np.asarray(motion.pelvis_position[-1], float) - np.asarray(motion.pelvis_position[-2], float)) * motion.rate_hz
+        if np.linalg.norm(v_end) > 0.05:
+            settle_after_s = 0.0
     n_before = int(round(settle_before_s * control_rate_hz))
     n_clip = int(round(motion.duration_s * control_rate_hz))
     n_after = int(round(settle_after_s * control_rate_hz))
     N = n_before + n_clip + n_after
     t_clip = (np.arange(N) - n_before) * dt  # clip time of each tick (negative: settle before)
 
-    st = sim.reset(motion.q_full(0))
+    st = sim.reset(motion.q_full(0), v0 if moving else None)
     push_tick = None
     if dist.push_force is not None:
         f = dist.push_force
@@ -188,6 +209,22 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
                          min_margin=min_margin, zmp_rms=zmp_rms, joint_rms=joint_rms, pelvis_rms=pelvis_rms, pelvis_rp_rms=pelvis_rp_rms,
                          peak_normal_force={"left": float(np.max(fz[sl, 0])), "right": float(np.max(fz[sl, 1]))},
                          control_rate_hz=control_rate_hz, wall_time_s=wall, sim_time_s=k_done * dt, series=series)
+
+
+def _initial_velocity(motion: RobotMotion, robot) -> np.ndarray:
+    """Velocity at frame 0 in the simulator's free-joint convention (world linear, body angular,
+    joints), by forward differences over the first frame."""
+    q0, q1 = motion.q_full(0), motion.q_full(1)
+    rate = motion.rate_hz
+    v = np.empty(6 + len(q0) - 7)
+    v[:3] = (q1[:3] - q0[:3]) * rate
+    R0, R1 = quat_to_matrix(q0[3:7]), quat_to_matrix(q1[3:7])
+    dR = R0.T @ R1
+    ang = np.arccos(np.clip(0.5 * (np.trace(dR) - 1.0), -1.0, 1.0))
+    w = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
+    v[3:6] = (w * (0.5 * ang / np.sin(ang)) if ang > 1e-9 else 0.5 * w) * rate
+    v[6:] = (q1[7:] - q0[7:]) * rate
+    return v
 
 
 def _R_to_quat(R: np.ndarray) -> np.ndarray:

@@ -19,6 +19,9 @@ of the foot lifts the heel and toe landmarks). The paper assumes at least one fo
 ``max_bridge_s`` (0.05 s) is bridged by keeping the lower foot down; a longer one raises
 :class:`~retarget_ros.errors.InputError` naming its frames.
 
+``merge_after_glide`` (off by default): merge the 1-3 frame swings the glide rule leaves; measured
+worse (merging two footprints into their mean makes stance frames unreachable, 15 mm slide).
+
 Footprints: one :class:`~retarget_ros.footprint.Footprint` per stance, position = mean sole centre
 during the stance (z = the floor height of that foot), yaw = heading of the mean foot rotation.
 No slip: the stance foot is fixed at its footprint (callers use ``stance_foot_trajectory``).
@@ -50,6 +53,7 @@ class SupportOptions:
     glide_as_contact: bool = True  # no foot at rest: a foot low on the floor (< h_off) but moving supports
     h_relaxed: float = 0.10  # ... and so does a foot slower than v_off below this (relevé: heel and toe markers up)
     speed_filter_s: float = 0.05  # moving-average window on the speed
+    merge_after_glide: bool = False  # merge swings shorter than min_swing_s again after the glide rule (off: merging moves footprints, stance slide)
 
 
 @dataclass
@@ -173,6 +177,14 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
         glided = int(pick_l.sum() + pick_r.sum())
         if glided:
             notes.append(f"{glided} frames with no foot at rest: the lower, gliding foot taken as support")
+        flight = ~(contact["left"] | contact["right"])
+    if o.merge_after_glide:
+        # the glide rule adds single frames: merge the short swings it leaves (contact only grows)
+        n_sw = max(1, round(o.min_swing_s * rate_hz))
+        for f in FEET:
+            for a, b in runs(~contact[f]):
+                if a > 0 and b < T - 1 and (b - a + 1) < n_sw:
+                    contact[f][a:b + 1] = True
         flight = ~(contact["left"] | contact["right"])
     bridged = 0
     max_bridge = round(o.max_bridge_s * rate_hz)

@@ -10,7 +10,11 @@
   (the formula is symmetric: either foot may be the reference);
 * at every support-phase change the trajectory is connected by a third-order polynomial (cubic
   Hermite matching position and velocity at both ends) over ``blend_s`` (0.2 s) centred on the
-  change (shortened to half of the neighbouring phases when they are shorter).
+  change (shortened to half of the neighbouring phases when they are shorter). Deviation
+  (``BLEND_INSIDE_DOUBLE = True``; False restores the paper's placement): at double <-> single
+  changes the connection lies inside the double support (up to ``blend_s``, at most half of
+  it), so the desired ZMP never leaves the single support foot (salsa, G1: desired ZMP inside the
+  support 87 % -> 96 % of the frames of the first 3 s).
 
 :func:`nakaoka_zmp` (``method='nakaoka'``): single support on the support-foot centre; in double
 support the ZMP moves from the previous support-foot centre to the next one by a third-order
@@ -80,8 +84,20 @@ def cubic_bridge(xy: np.ndarray, a: int, b: int, rate_hz: float) -> None:
     xy[a + 1:b] = (h00[:, None] * xy[a] + h10[:, None] * D * v0 + h01[:, None] * xy[b] + h11[:, None] * D * v1)
 
 
-def blend_phase_changes(xy: np.ndarray, support: np.ndarray, rate_hz: float, blend_s: float = 0.2) -> np.ndarray:
-    """Cubic connections of ``blend_s`` centred on each support change (C1 across the change)."""
+BLEND_INSIDE_DOUBLE = True  # default placement of the blends at double<->single changes (see blend_phase_changes)
+
+
+def blend_phase_changes(xy: np.ndarray, support: np.ndarray, rate_hz: float, blend_s: float = 0.2,
+                        inside_double: bool | None = None) -> np.ndarray:
+    """Cubic connections of ``blend_s`` centred on each support change (C1 across the change).
+
+    ``inside_double`` (default ``BLEND_INSIDE_DOUBLE``; not in the paper): at a change between
+    double and single support the connection is placed entirely inside the double support (up to
+    ``blend_s``, at most half of that phase) instead of centred on the change: a centred blend
+    puts the desired ZMP between the feet for ``blend_s / 2`` while only one foot is down, which
+    no robot can realise (outside the support polygon). Single <-> single changes stay centred."""
+    if inside_double is None:
+        inside_double = BLEND_INSIDE_DOUBLE
     out = xy.copy()
     T = len(xy)
     changes = np.flatnonzero(np.diff(support.astype(int)) != 0) + 1  # first frame of the new phase
@@ -93,6 +109,10 @@ def blend_phase_changes(xy: np.ndarray, support: np.ndarray, rate_hz: float, ble
         h_a = min(half, prev_len // 2)
         h_b = min(half, next_len // 2)
         a, b = c - 1 - h_a, c + h_b
+        if inside_double and support[c - 1] == DOUBLE and support[c] in (LEFT, RIGHT):
+            a, b = c - 1 - min(2 * half, prev_len // 2), c
+        elif inside_double and support[c - 1] in (LEFT, RIGHT) and support[c] == DOUBLE:
+            a, b = c - 1, c + min(2 * half, next_len // 2)
         a, b = max(a, 0), min(b, T - 1)
         if support[a] == FLIGHT or support[b] == FLIGHT or not (np.all(np.isfinite(out[a])) and np.all(np.isfinite(out[b]))):
             continue

@@ -223,3 +223,26 @@ def test_landing_on_higher_ground_talos():
     assert not on.fell, on.fall_reason
     assert off.fell
     assert p_on < 0.5 * p_off
+
+
+def test_moving_start_enters_the_clip_with_its_velocity(g1):
+    """A clip that starts in motion is entered moving (no settle hold) with the motion's velocity."""
+    import dataclasses
+
+    from retarget_ros.perform import _initial_velocity
+
+    base = synthetic_sway_motion(g1, duration_s=0.4, rate_hz=100.0, amplitude=0.0)
+    T = base.frame_count
+    pel = base.pelvis_position.copy()
+    pel[:, 0] += 0.2 * np.arange(T) / 100.0  # 0.2 m/s forward from frame 0
+    qj = base.q_joints.copy()
+    qj[:, 0] += 0.5 * np.arange(T) / 100.0
+    m = dataclasses.replace(base, pelvis_position=pel, q_joints=qj)
+    v0 = _initial_velocity(m, g1)
+    assert np.allclose(v0[:3], [0.2, 0.0, 0.0], atol=1e-9) and np.allclose(v0[3:6], 0.0, atol=1e-9)
+    assert np.isclose(v0[6], 0.5) and np.allclose(v0[7:], 0.0)
+    moving = perform(m, g1, control_rate_hz=200.0, settle_after_s=0.0)
+    held = perform(m, g1, control_rate_hz=200.0, settle_after_s=0.0, moving_start="never")
+    assert moving.series["t"][0] == 0.0 and held.series["t"][0] == pytest.approx(-0.5)
+    still = perform(base, g1, control_rate_hz=200.0, settle_after_s=0.0)  # at rest: the usual settle
+    assert still.series["t"][0] == pytest.approx(-0.5)

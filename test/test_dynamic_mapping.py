@@ -129,7 +129,7 @@ def test_margin_simple_cases():
 def test_sway_converges_and_tracks_the_desired_zmp(name):
     robot = RobotModel.load(name)
     motion = sway_motion(robot, duration_s=8.0, rate_hz=RATE)
-    res = map_dynamic(motion, robot, DynamicOptions())
+    res = map_dynamic(motion, robot, DynamicOptions(zmp_feedback=False))  # the paper's iteration
     print(name, res.summary())
     assert res.converged and res.status == "converged"
     assert res.iterations == len(res.pelvis_change_m) <= 6
@@ -155,8 +155,9 @@ def test_sway_converges_and_tracks_the_desired_zmp(name):
 
 def test_zmp_feedback_option_removes_model_error(g1):
     motion = sway_motion(g1, duration_s=6.0, rate_hz=RATE, amplitude=0.7, frequency_hz=0.6)
-    plain = map_dynamic(motion, g1, DynamicOptions())
+    plain = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False))
     fb = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=True))
+    assert DynamicOptions().zmp_feedback  # the default since the real-clip measurements
     assert fb.converged
     assert fb.zmp_rms_error_m < 0.5 * plain.zmp_rms_error_m
 
@@ -173,7 +174,7 @@ def test_arm_swing_pendulum_error_and_feedback(talos):
         qj[:, ids[3]] += 0.5 * np.sin(2 * np.pi * 1.5 * t)
     qj[:, talos.torso_joint_ids[0]] += 0.4 * np.sin(2 * np.pi * 0.7 * t)
     motion.q_joints = np.clip(qj, talos.q_lower, talos.q_upper)
-    plain = map_dynamic(motion, talos)
+    plain = map_dynamic(motion, talos, DynamicOptions(zmp_feedback=False))
     fb = map_dynamic(motion, talos, DynamicOptions(zmp_feedback=True))
     print(f"arms: paper {plain.zmp_rms_error_m * 1e3:.1f} mm, feedback {fb.zmp_rms_error_m * 1e3:.1f} mm")
     assert plain.converged and fb.converged
@@ -289,7 +290,7 @@ def test_real_data_proposed_vs_nakaoka(name, clip):
     for method in ("projection", "nakaoka"):
         res = map_dynamic(kin.motion, robot, DynamicOptions(zmp_method=method))
         out[method] = res
-        print(f"{clip}/{name} {method:10s}: {res.status}, {res.iterations} it, min margin "
+        print(f"{clip}/{name} {method:10s}: {res.status}, {res.iterations} it, median {res.zmp_median_error_m * 1e3:.1f} mm, min margin "
               f"{res.zmp_min_margin_m * 1e3:.1f} mm, inside {res.zmp_in_support_fraction:.1%}, ZMP RMS to desired "
               f"{res.zmp_rms_error_m * 1e3:.1f} mm (input {res.input_zmp_rms_error_m * 1e3:.1f}, "
               f"{res.zmp_undefined_frames} undefined), pelvis RMS to scaled actor {res.pelvis_rms_to_scaled_actor_m * 1e3:.1f} mm, "
@@ -311,3 +312,26 @@ def test_plots_write_files(g1, tmp_path):
     f6 = plot_com_zmp(a, tmp_path / "fig6.png", margin_m=motion_margin(a.motion, g1, a.motion.zmp_planned.xy))
     f7 = plot_pelvis_comparison(a, b, path=tmp_path / "fig7.png")
     assert f6.stat().st_size > 10_000 and f7.stat().st_size > 10_000
+
+
+def test_real_clip_end_to_end_g1(data_dir):
+    """Library pipeline on the first 3.2 s of the CMU modern dance for G1 (measured 2026-12-13:
+    planned ZMP inside 90.9 %, median error < 1 mm; performed without falling, measured ZMP inside
+    94.8 %; pelvis roll/pitch error 13 mrad with the controllers vs 22 mrad without). The full
+    clips do NOT meet the targets yet (see the helper report): this guards what works."""
+    from retarget_ros.perform import perform
+    from retarget_ros.pipeline import PipelineOptions, convert_clip
+
+    path = data_dir / "dance/cmu_05_02_modern_dance.amc"
+    if not path.is_file():
+        pytest.skip("modern dance clip missing")
+    r = convert_clip(path, "g1", PipelineOptions(start_s=0.0, end_s=3.2, compare_nakaoka=False))
+    dyn, perf = r.dynamic, r.performance
+    print(dyn.summary(), perf.summary(), sep="\n")
+    assert dyn.zmp_in_support_fraction >= 0.85 and dyn.zmp_median_error_m < 0.005
+    assert r.kinematic.report.position_limit_violations == 0
+    assert r.kinematic.report.stance_slide_max_m < 0.005 and r.kinematic.report.stance_height_max_m < 0.005
+    assert not perf.fell and perf.zmp_inside_fraction >= 0.9
+    off = perform(dyn.motion, "g1", enabled={"pelvis_zmp": False, "orientation": False, "foot_impedance": False},
+                  control_rate_hz=200.0)
+    assert perf.pelvis_rp_rms < 0.8 * off.pelvis_rp_rms

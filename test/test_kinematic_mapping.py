@@ -116,7 +116,26 @@ def _two_step_case(rate=RATE):
     return T, support, fps_h, fps_r
 
 
-def test_projection_zmp_phases_and_blend_continuity():
+def test_projection_zmp_blends_inside_double_support():
+    """Default placement: the double<->single connections lie inside the double support, so in
+    every single-support frame the desired ZMP is exactly the support-foot centre (a centred blend
+    leaves it between the feet while one foot is down)."""
+    T, support, fps_h, fps_r = _two_step_case()
+    p_h = np.zeros((T, 2))
+    p_h[:, 0] = np.linspace(-0.1, 1.1, T)
+    z = project_zmp(p_h, support, fps_h, fps_r, RATE, blend_s=0.2)
+    assert np.allclose(z.xy[60:140], fps_r[1].position[:2]) and np.allclose(z.xy[160:240], fps_r[2].position[:2])
+    centred = blend_phase_changes(project_zmp(p_h, support, fps_h, fps_r, RATE, blend=False).xy, support, RATE, 0.2,
+                                  inside_double=False)
+    assert not np.allclose(centred[60:140], fps_r[1].position[:2])  # the old placement leaks into the stance
+    step = np.linalg.norm(np.diff(z.xy, axis=0), axis=1)
+    assert step.max() < 0.06  # 0.35 m crossed within the 0.2 s double support (measured 0.05)
+
+
+def test_projection_zmp_phases_and_blend_continuity(monkeypatch):
+    import retarget_ros.zmp_mapping as zm
+
+    monkeypatch.setattr(zm, "BLEND_INSIDE_DOUBLE", False)  # the paper's centred blends
     T, support, fps_h, fps_r = _two_step_case()
     p_h = np.zeros((T, 2))
     p_h[:, 0] = np.linspace(-0.1, 1.1, T)
@@ -256,3 +275,67 @@ def test_real_clip(real_landmarks, clip, robot_name):
     _check(res, robot, f"{clip}/{robot_name}")
     print(f"  hand error mean {res.report.hand_error_mean_mm:.1f} mm, p95 {res.report.hand_error_p95_mm:.1f} mm; "
           f"velocity violations {res.report.velocity_limit_violations} {res.report.velocity_violations_by_joint}")
+
+
+# ------------------------------------------------------------------ post-IK smoothing, step limits
+
+def test_smooth_swing_joints_keeps_stance_and_removes_jumps():
+    from retarget_ros.lower_body import smooth_swing_joints
+
+    rate = 100.0
+    T = 200
+    t = np.arange(T) / rate
+    q = np.column_stack([0.3 * np.sin(2 * np.pi * 0.5 * t), np.zeros(T)])
+    stance = np.ones(T, bool)
+    stance[60:140] = False  # one swing
+    q[100:, 1] = 0.4  # an IK jump between two nearest-reachable solutions mid-swing
+    q[100:140, 1] += 0.05 * np.sin(np.arange(40))  # and chatter
+    out = smooth_swing_joints(q, stance, rate, 2.0, 0.2, np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    assert np.array_equal(out[stance], q[stance])  # stance frames untouched
+    acc_in = np.abs(np.diff(q[55:145, 1], 2)).max() * rate ** 2
+    acc_out = np.abs(np.diff(out[55:145, 1], 2)).max() * rate ** 2
+    assert acc_out < 0.05 * acc_in
+    # continuous at lift-off and touch-down (no new jump at the contact switches)
+    assert abs(out[60, 1] - q[59, 1]) < 0.01 and abs(out[139, 1] - q[140, 1]) < 0.01
+    # only around the masked frames
+    where = np.zeros(T, bool)
+    where[62:64] = True
+    part = smooth_swing_joints(q, stance, rate, 2.0, 0.2, where=where)
+    assert np.allclose(part[110:140], q[110:140])
+
+
+def test_map_footprints_step_limits():
+    from retarget_ros.lower_body import map_footprints
+
+    fps = [Footprint("left", 0, 99, [0.0, 0.1, 0.0], 0.0), Footprint("right", 50, 199, [0.3, -0.9, 0.0], 0.0)]
+    k = np.ones(3)
+    free = map_footprints(fps, k, 0.2, 0.2)
+    assert np.isclose(free[1].position[1] - free[0].position[1], -1.0)
+    clamped = []
+    lim = map_footprints(fps, k, 0.2, 0.2, max_lateral=0.5, max_forward=0.2, clamped=clamped)
+    d = lim[1].position - lim[0].position
+    assert np.isclose(d[1], -0.5) and np.isclose(d[0], 0.2) and clamped == [1]
+
+
+def test_pelvis_descent_limited_and_reported():
+    """A deep squat (the actor's pelvis at 45 % of its standing height) is limited to the robot's
+    floor (0.8 x its initial pelvis height) and reported; off restores Eq. 5."""
+    from retarget_ros.lower_body import LowerBodyOptions
+
+    robot = RobotModel.load("g1")
+    lm, zmp, _ = walk(rate_hz=100.0)
+    T = len(lm.positions["pelvis"])
+    s = np.clip(np.minimum(np.arange(T) - 20, T - 20 - np.arange(T)) / 30.0, 0.0, 1.0)
+    squat = 0.55 * lm.positions["pelvis"][:, 2].max() * (s * s * (3 - 2 * s))
+    for name in list(lm.positions):  # everything above the knees goes down
+        if not name.startswith(("knee", "ankle", "heel", "toe")):
+            lm.positions[name] = lm.positions[name].copy()
+            lm.positions[name][:, 2] -= squat
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(clip="squat"))
+    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="squat", lower=LowerBodyOptions(min_pelvis_height_fraction=None)))
+    floor = 0.8 * robot.pelvis_height_initial
+    assert res.lower.squat_limited_frames > 0 and any("descent limited" in n for n in res.report.notes)
+    assert res.lower.pelvis_scaled[:, 2].min() > off.lower.pelvis_scaled[:, 2].min() + 0.05
+    assert res.lower.pelvis_scaled[:, 2].min() > floor - 1e-9
+    assert off.lower.squat_limited_frames == 0
