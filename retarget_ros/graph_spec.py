@@ -16,6 +16,7 @@ NODE_MODULES = {
     "robot_bridge": "retarget_ros.nodes.robot_bridge",
     "balance_controller": "retarget_ros.nodes.balance_controller",
 }
+FRAME_CONSUMERS = ("human_zmp_estimator", "kinematic_mapper")
 ROBOT_NODES = {"kinematic_mapper", "dynamic_mapping_service", "robot_bridge", "balance_controller"}
 
 
@@ -33,7 +34,10 @@ def graph_nodes(names: list[str] | None = None, source: str | None = None, robot
         params = dict((overrides or {}).get(name, {}))
         if name in ROBOT_NODES:
             params.setdefault("robot", str(robot_yaml))
-        if name == "mocap_player" and source:
-            params["source"] = str(Path(source).resolve())
+        if name == "mocap_player":
+            if source:
+                params["source"] = str(Path(source).resolve())
+            # Its consumers in this graph: the replay waits until they are all matched.
+            params.setdefault("min_subscribers", sum(n in names for n in FRAME_CONSUMERS))
         specs.append(NodeSpec(name=name, module=NODE_MODULES[name], params_files=files, params=params))
     return specs

@@ -108,7 +108,7 @@ def test_service_restarted_while_client_waits_gives_timeout(long_sway, domain_id
             replacement.stop()
 
 
-AUTOSTART = {"mocap_player": {"autostart": True}}
+AUTOSTART = {"mocap_player": {"autostart": True, "min_subscribers": 2}}  # the estimator and the mapper
 
 
 def test_player_restart_resets_downstream_and_next_clip_converts(short_dance_bag, domain_id):

@@ -49,7 +49,7 @@ class KinematicMapper(Node):
         self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
         self.lock = threading.Lock()
         data = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(ClipInfo, "/mocap/clip", self._on_clip, LATCHED, callback_group=data)
+        self.clip_sub = self.create_subscription(ClipInfo, "/mocap/clip", self._on_clip, LATCHED, callback_group=data)
         self.create_subscription(MocapFrame, "/mocap/frames", self._on_frame, STREAM, callback_group=data)
         self.create_subscription(PointStamped, "/human/zmp", self._on_zmp, STREAM, callback_group=data)
         self.preview_pub = self.create_publisher(JointState, "/robot/preview_joint_states", PREVIEW)
@@ -103,7 +103,18 @@ class KinematicMapper(Node):
         # The whole-clip work runs beside the executor so topics keep flowing meanwhile.
         threading.Thread(target=self._map_clip, args=(info, buffer, zmp), daemon=True).start()
 
+    def _take_pending_clip_events(self) -> None:
+        """Handle clip events already delivered but not yet dispatched, before a frame: the
+        executor does not order callbacks across topics, and a take's START must come first."""
+        while True:
+            with self.clip_sub.handle:
+                taken = self.clip_sub.handle.take_message(ClipInfo, False)
+            if taken is None:
+                return
+            self._on_clip(taken[0])
+
     def _on_frame(self, msg: MocapFrame) -> None:
+        self._take_pending_clip_events()
         with self.lock:
             if not self.buffer.continues(msg):
                 # A new take (another clip, or the same one restarted): begin its buffer now,

@@ -36,6 +36,8 @@ class MocapPlayer(Node):
         self.declare_parameter("autostart", True)
         self.declare_parameter("publish_clock", True)
         self.declare_parameter("lead_in_s", 0.5)
+        self.declare_parameter("min_subscribers", 0)  # wait for this many readers before playing
+        self.declare_parameter("subscriber_timeout_s", 10.0)
         source = self.get_parameter("source").value
         if not source:
             raise ValueError("parameter 'source' (a bag or a .c3d/.bvh/.amc file) is required")
@@ -88,6 +90,7 @@ class MocapPlayer(Node):
             self.get_logger().error(f"start_offset_s is outside the clip (0..{len(self.frames) / rate_hz:.2f} s)")
             return
         loop = bool(self.get_parameter("loop").value)
+        self._wait_clip_topic_matched()
         lap = 0
         base_id = self.info.clip_id  # each lap is announced as base_id#lap
         # Sim time runs on across laps so that /clock never goes backwards.
@@ -121,6 +124,24 @@ class MocapPlayer(Node):
             if not loop:
                 return
 
+    def _wait_clip_topic_matched(self) -> None:
+        """Frames are volatile: a subscriber not matched yet misses them. Wait (bounded) until
+        ``min_subscribers`` readers are matched on both topics, and until everyone who gets frames
+        also gets clip events (each reader discovers our two writers separately).
+        rclpy has no event for matching: look every 20 ms."""
+        wanted = int(self.get_parameter("min_subscribers").value)
+        deadline = time.monotonic() + float(self.get_parameter("subscriber_timeout_s").value)
+
+        def matched() -> bool:
+            frames, clips = self.frame_pub.get_subscription_count(), self.clip_pub.get_subscription_count()
+            return frames >= wanted and clips >= max(wanted, frames)
+
+        while not matched() and time.monotonic() < deadline and not self._stop.wait(0.02):
+            pass
+        if not matched():
+            self.get_logger().warning(f"starting with {self.frame_pub.get_subscription_count()} frame subscribers "
+                                      f"matched (wanted {wanted})")
+
     def _announce(self, event: int, clip_id: str, stamp_s: float) -> None:
         self.info.event = event
         self.info.clip_id = clip_id
@@ -131,7 +152,7 @@ class MocapPlayer(Node):
         if event == ClipInfo.EVENT_START:
             # Subscribers hold the START before the first frame is sent, so they see a new take
             # begin before its frames (each node handles the clip topic ahead of the frames).
-            self.clip_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.clip_pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def close(self) -> None:
         self._stop.set()
