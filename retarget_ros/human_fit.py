@@ -350,10 +350,9 @@ def load_human_params(path: str | Path) -> HumanModelParams:
 # ---------------------------------------------------------------------------------------------
 def plot_fit(result: FitResult, path: str | Path, title: str | None = None) -> Path:
     """PNG with x and y over time: force-plate ZMP, default model ZMP, fitted model ZMP."""
-    import matplotlib
+    from .figures import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     t = result.times
     loaded = np.isfinite(result.cop_xy).all(axis=1)
@@ -379,12 +378,7 @@ def plot_fit(result: FitResult, path: str | Path, title: str | None = None) -> P
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time (s)   (grey: frames used in the fit)")
     fig.suptitle(title or f"Simplified human model vs force plates: {Path(result.source).name}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+
+from .figures import pyplot, save
+
+plt = pyplot()
 
 
 def _motion(m):
@@ -60,12 +60,7 @@ def plot_com_zmp(result, path, title: str | None = None, margin_m: np.ndarray | 
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title or f"CoM and ZMP of the robot motion '{m.clip}' ({m.robot})")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def plot_pelvis_comparison(proposed, nakaoka=None, actor_scaled: np.ndarray | None = None, path="pelvis.png",
@@ -104,12 +99,7 @@ def plot_pelvis_comparison(proposed, nakaoka=None, actor_scaled: np.ndarray | No
         txt = "\n".join(f"{lab.split(' (')[0]}: RMS to actor {rms(p) * 1e3:.1f} mm" for lab, p, _, _ in series[:-1])
         ax_xy.text(0.02, 0.02, txt, transform=ax_xy.transAxes, fontsize=8, va="bottom")
     fig.suptitle(title or f"Pelvis trajectories, '{mp.clip}' ({mp.robot})")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def main(argv=None) -> int:

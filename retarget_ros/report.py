@@ -15,16 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import pyplot, save
 from .footprint import FEET
 
 
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def human_footprints(landmarks):
@@ -73,10 +69,7 @@ def plot_zmp_footprints(human_zmp_xy, human_support, robot_motion, robot_foot_si
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle(title or "ZMP and footprints (left foot blue, right red)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def _limit_to(ax, footprint_positions, xy, pad: float = 0.25) -> None:
@@ -109,10 +102,7 @@ def plot_force_plate_zmp(t, model_xy, plate_xy, path, title: str = "") -> Path:
     axes[0].legend(fontsize=8)
     axes[1].set_xlabel("time (s)")
     fig.suptitle(title or f"human ZMP: model against force plates (RMS {rms:.0f} mm while loaded)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def plot_performance(t, zmp_measured, zmp_desired, margin, path, title: str = "") -> Path:
@@ -130,10 +120,7 @@ def plot_performance(t, zmp_measured, zmp_desired, margin, path, title: str = ""
     axes[2].set_xlabel("time (s)")
     axes[2].grid(alpha=0.3)
     fig.suptitle(title or "performance in simulation under the balance controllers")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def render_robot_frames(robot, q_full_list, width=320, height=320) -> list[np.ndarray]:
@@ -174,10 +161,7 @@ def image_strip(robot_images, human_points, bones, times, path, title: str = "")
         ax3.view_init(elev=10, azim=-30)
         ax3.set_axis_off()
     fig.suptitle(title or "robot (top) imitating the actor (bottom)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path, dpi=100)
 
 
 def clip_plots(result, out_dir: Path) -> list[Path]:
