@@ -127,18 +127,9 @@ def _load_robot_motion(path: str):
 
     if path.endswith(".npz"):
         return RobotMotion.load_npz(path)
-    from rclpy.serialization import deserialize_message
-    from retarget_msgs.msg import RobotMotion as RobotMotionMsg
+    from .ros.bag_export import read_robot_motion_bag
 
-    from .bagio import read_bag
-    from .ros.messages import robot_motion_from_msg
-
-    for _topic, msgtype, _t, raw in read_bag(path):
-        if msgtype == "retarget_msgs/msg/RobotMotion":
-            return robot_motion_from_msg(deserialize_message(bytes(raw), RobotMotionMsg))
-    from .errors import InputError
-
-    raise InputError("no retarget_msgs/RobotMotion message in this bag", path)
+    return read_robot_motion_bag(path)
 
 
 def cmd_perform(args) -> int:

@@ -44,3 +44,18 @@ def write_robot_motion_bag(motion, output: str | Path, topic: str = "/stable_mot
         writer.add_topic(topic, "retarget_msgs/msg/RobotMotion")
         writer.write(topic, 0, serialize_message(robot_motion_msg(motion)))
     return output
+
+
+def read_robot_motion_bag(path: str | Path):
+    """The first retarget_msgs/RobotMotion of a bag (e.g. DIR/<clip>/stable_motion_bag) as a RobotMotion."""
+    from rclpy.serialization import deserialize_message
+    from retarget_msgs.msg import RobotMotion as RobotMotionMsg
+
+    from ..bagio import read_bag
+    from ..errors import InputError
+    from .messages import robot_motion_from_msg
+
+    for _topic, msgtype, _t, raw in read_bag(path):
+        if msgtype == "retarget_msgs/msg/RobotMotion":
+            return robot_motion_from_msg(deserialize_message(bytes(raw), RobotMotionMsg))
+    raise InputError("no retarget_msgs/RobotMotion message in this bag", str(path))
