@@ -21,14 +21,13 @@ def main() -> int:
     ap.add_argument("--robot", default="g1")
     ap.add_argument("--quick", action="store_true", help="first 3 s only")
     args = ap.parse_args()
-    from retarget_ros.cli import _downsample
     from retarget_ros.pipeline import PipelineOptions, convert_clip
     from retarget_ros.ros.clip_source import load_mocap_motion
 
     base = load_mocap_motion(ROOT / "bags" / "cmu_05_02_modern_dance")
     if args.quick:
         base = base.slice(0, int(3 * base.rate_hz))
-    clips = {"120hz": base, "30hz": _downsample(base, 4)}
+    clips = {"120hz": base, "30hz": base.every(4)}
     print(f"{'clip':6} {'frames':>6} " + " ".join(f"{s:>18}" for s in ("human_zmp", "kinematic", "dynamic", "kin+dyn", "total")))
     for name, motion in clips.items():
         t0 = time.perf_counter()

@@ -82,21 +82,13 @@ def cmd_import(args) -> int:
         b = int(round(args.end * motion.rate_hz)) if args.end else motion.frame_count
         motion = motion.slice(a, b)
     if args.every > 1:
-        motion = _downsample(motion, args.every)
+        motion = motion.every(args.every)
     out = write_motion_bag(motion, args.output, clip_id=args.clip_id or Path(args.file).stem, storage=args.storage)
     print(f"{args.file}: {motion.frame_count} frames at {motion.rate_hz:g} Hz, {len(motion.point_names)} points, "
           f"{len(motion.force_plates)} force plates -> {out} ({time.monotonic() - t0:.1f} s)")
     for name, spans in motion.gaps.items():
         print(f"  gap left unfilled: {name} frames " + ", ".join(f"{a}-{b}" for a, b in spans))
     return 0
-
-
-def _downsample(motion, every: int):
-    from .motion import ForcePlateSeries, MocapMotion
-
-    plates = [ForcePlateSeries(p.name, p.force[::every], p.moment[::every], p.cop[::every], p.corners) for p in motion.force_plates]
-    return MocapMotion(motion.point_names, motion.positions[::every], motion.rate_hz / every, motion.kind, motion.source,
-                       motion.terms, motion.subject_mass_kg, motion.subject_height_m, plates, motion.bones)
 
 
 # --- parser ----------------------------------------------------------------------------------

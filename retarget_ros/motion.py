@@ -112,6 +112,18 @@ class MocapMotion:
         cop[loaded] = weighted[loaded] / fz[loaded, None]
         return cop
 
+    def every(self, step: int) -> "MocapMotion":
+        """Every ``step``-th frame (a lower-rate copy of the same take)."""
+        if step < 1:
+            raise ValueError(f"step must be >= 1, got {step}")
+        plates = [ForcePlateSeries(p.name, p.force[::step], p.moment[::step], p.cop[::step], p.corners)
+                  for p in self.force_plates]
+        return MocapMotion(
+            list(self.point_names), self.positions[::step].copy(), self.rate_hz / step, self.kind, self.source,
+            self.terms, self.subject_mass_kg, self.subject_height_m, plates, list(self.bones),
+            {k: [(a // step, b // step) for a, b in v] for k, v in self.gaps.items()}, list(self.warnings),
+        )
+
     def slice(self, start: int, stop: int) -> "MocapMotion":
         """Frames [start, stop), sharing metadata."""
         plates = [
