@@ -59,6 +59,14 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   unreachable swing targets (leg kicked beyond the hip limits) the IK jumps between nearest
   reachable poses (thousands of rad/s^2). The swing sole then differs from the Eq. 2 path
   (it was unreachable there anyway); ``smooth_swing_only_unreachable`` limits it to those frames.
+* ``swing_rot_weight`` 0.05 m/rad: a SWING frame whose sole the leg cannot reach and that the IK
+  (orientation weight ROT_WEIGHT 0.3 m/rad) leaves more than 5 mm below its target is re-solved
+  with this orientation weight, kept if the sole sinks less (:func:`leg_ik_trajectory`). On the
+  CMU modern dance (4.8-5.0 s, a turned-out gliding foot) the plain IK put the swing sole 4.5 cm
+  into the floor; the simulated G1 stood on it and fell at 5.35 s; with it: 5.79 s (controllers
+  off 5.66 s), planned ZMP RMS 330 -> 213 mm. Cost: FunctionalWalk's planned ZMP inside the
+  support 66.6 -> 54.2 %, median error 9.6 -> 49 mm (RMS 1020 -> 832 mm; its fall time unchanged,
+  0.72 -> 0.71 s); the salsa unchanged (1.96 s). ``swing_rot_weight=None``: off.
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
 """
@@ -78,6 +86,7 @@ from .robot_model import RobotModel, as_se3, rot_z
 # --------------------------------------------------------------------------------------------
 
 
+SWING_LOW_TOL = 0.005  # m: a swing sole this far below its target gets the swing_rot_weight re-solve
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
 
@@ -100,7 +109,7 @@ def _pose_error(chain, key, p_t, R_t, q):
 
 
 def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   tol_pos: float, tol_rot: float, max_iter: int, damping: float):
+                   tol_pos: float, tol_rot: float, max_iter: int, damping: float, rot_weight: float | None = None):
     """Levenberg-Marquardt for the full 6D pose of one frame of a chain (root-frame target),
     projected on the joint limits. A step that does not lower the weighted error is rejected and
     the damping raised, so unreachable targets end at the nearest reachable pose near the start
@@ -108,7 +117,8 @@ def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndar
     q = np.clip(np.asarray(q, float).copy(), lo, hi)
     n = chain.n
     eye = np.eye(n)
-    w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
+    rw = ROT_WEIGHT if rot_weight is None else float(rot_weight)
+    w = np.array([1.0, 1.0, 1.0, rw, rw, rw])
     e = _pose_error(chain, key, p_t, R_t, q)
     cost = float(np.dot(w * e, w * e))
     lam = 1e-4
@@ -173,14 +183,17 @@ def leg_ik(robot: RobotModel, pelvis_pose, foot_pose, foot: str, q_seed=None, *,
 def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.ndarray, foot_pos: np.ndarray,
                       foot_R: np.ndarray, foot: str, q_seed=None, *, tol_pos: float = 1e-4, tol_rot: float = 1e-3,
                       max_iter: int = 30, warm_iter: int = 8, restart_pos: float = 0.005,
-                      restart_mask: np.ndarray | None = None):
+                      restart_mask: np.ndarray | None = None, swing_rot_weight: float | None = None):
     """Leg IK over a trajectory (T frames), warm-started frame to frame.
 
     Returns ``(q (T,6), position_error (T,), rotation_error (T,), reachable (T,) bool)``. A frame
     whose position error stays above ``restart_pos`` is re-solved from the initial pose and from
     the previous frame's angles (the best kept): this escapes traps such as a knee at its limit.
     ``restart_mask`` (T,) limits restarts to some frames (the mapping: stance frames, where the
-    foot must be met; a swing foot prefers continuity).
+    foot must be met; a swing foot prefers continuity). ``swing_rot_weight`` (m/rad; None: off):
+    a frame outside ``restart_mask`` (swing) whose sole ends more than SWING_LOW_TOL below its
+    target (unreachable) is re-solved with this orientation weight, kept if the sole sinks less
+    (an unreachable swing foot gives up its orientation before its height above the floor).
     """
     chain = robot.leg_chain(foot)
     Tn = len(pelvis_pos)
@@ -200,6 +213,18 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
         if ep[t] > 10 * tol_pos or er[t] > 10 * tol_rot:  # warm start not enough
             if it >= n_it - 1:  # ran out of iterations (not stalled): full effort
                 q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
+            if (swing_rot_weight is not None and restart_mask is not None and not restart_mask[t]
+                    and ep[t] > SWING_LOW_TOL):
+                # unreachable swing sole that ends BELOW its target (into the floor): give up
+                # orientation first; kept if the sole then sinks less
+                chain.fk(q)
+                sink = -float((Rp @ (chain.position("sole") - p_t))[2])
+                if sink > SWING_LOW_TOL:
+                    q4, ep4, er4, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter,
+                                                     1e-8, swing_rot_weight)
+                    sink4 = -float((Rp @ (chain.position("sole") - p_t))[2])
+                    if sink4 < sink - 1e-3:
+                        q, ep[t], er[t] = q4, ep4, er4
             if ep[t] > restart_pos and (restart_mask is None or restart_mask[t]):  # trapped (e.g. knee at a limit): restart
                 q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
                 # a far-away solution must be clearly better: CONTINUITY m per rad of joint jump
@@ -261,6 +286,7 @@ class LowerBodyOptions:
     min_pelvis_height_fraction: float | None = 0.8  # pelvis kept above this x the robot's initial pelvis height (smooth floor; None: off)
     min_pelvis_height_smooth_m: float = 0.02  # width of the smooth floor
     pelvis_fix_max_up_m: float | None = None  # cap on RAISING the pelvis in the fix (None: no cap); raising straightens the other knee
+    swing_rot_weight: float | None = 0.05  # m/rad: sole-orientation weight of the SWING leg IK (stance: ROT_WEIGHT 0.3; None: the same); see the module doc
     pelvis_fix_pad_s: float = 0.15  # the offset ramps in and out over this time around the frames that need it
     # ---- post-IK smoothing (not in the paper; see the module docstring). None/0: off
     smooth_pelvis_hz: float | None = None  # zero-phase low-pass of the final pelvis (after the fix), legs re-solved (off: the fix window smoothing below does it)
@@ -634,7 +660,8 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     if solve_ik:
         stance = {f: fp_idx[f] >= 0 for f in FEET}
         for f in FEET:
-            q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f])
+            q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],
+                                              swing_rot_weight=o.swing_rot_weight)
             res.leg_q[f] = q
             res.leg_position_error[f] = ep
             res.leg_rotation_error[f] = er
@@ -686,7 +713,6 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
     make the joints jump between nearest-reachable solutions. Stance frames are not changed by (2)."""
     from scipy.ndimage import gaussian_filter1d
 
-    from .support_phases import runs
 
     T = len(res.pelvis_pos)
     if T < 16:
@@ -695,7 +721,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
         pel = _lowpass(res.pelvis_pos, rate_hz, o.smooth_pelvis_hz)
         Rp = _orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
         new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
-                                    restart_mask=stance[f]) for f in FEET}
+                                    restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight) for f in FEET}
         worse = np.zeros(T, bool)
         for f in FEET:
             _, ep, er, _ = new[f]
@@ -707,7 +733,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
             pel = (1 - w[:, None]) * pel + w[:, None] * res.pelvis_pos
             Rp = _orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
             new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
-                                        restart_mask=stance[f]) for f in FEET}
+                                        restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight) for f in FEET}
         res.pelvis_pos = pel
         res.pelvis_R = Rp
         for f in FEET:
@@ -895,7 +921,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         for f in FEET:
             seed = res.leg_q[f][a - 1] if a > 0 else None
             new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
-                                       restart_mask=stance[f][sl])
+                                       restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight)
 
         def worst(errs, sl=sl):
             return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())

@@ -7,6 +7,12 @@ the foot is down while any of its points is down (heel strike, toe-off and relev
 * a foot touches down when ``height < h_on`` and ``speed < v_on``;
 * it lifts off when ``height > h_off`` or ``speed > v_off``;
 * stances shorter than ``min_stance_s`` are dropped, swings shorter than ``min_swing_s`` merged.
+  ``min_swing_s`` is 0.16 s (not in the paper, was 0.05 s): the CMU modern dance has shuffles
+  (the left foot lifted 1 cm for 0.15 s at 3.0 s) that the robot cannot perform as steps -- the
+  plan's multibody ZMP there was metres off and the simulated G1 was thrown into a flight and fell
+  at 4.75 s; merged into the stance, it performs to 5.35 s with the measured ZMP inside the support
+  92.7 % of the time (was 74.7 %). FunctionalWalk and the salsa are unchanged (their swings are
+  longer). Set ``min_swing_s=0.05`` for the old behaviour.
 
 Heights are measured from the floor: ``floor_z`` if given, else each point's own low percentile
 of its height (so marker/joint offsets above the real floor cancel out).
@@ -46,7 +52,7 @@ class SupportOptions:
     v_on: float = 0.30  # m/s: may touch down below this sole-centre speed
     v_off: float = 0.60  # m/s: lifts off above this
     min_stance_s: float = 0.08  # shorter stances are dropped
-    min_swing_s: float = 0.05  # shorter swings are merged into the stance
+    min_swing_s: float = 0.16  # shorter swings are merged into the stance (was 0.05; see the module doc)
     max_bridge_s: float = 0.05  # flight phases up to this are bridged (lower foot kept down)
     floor_z: float | None = None  # None: per-foot low percentile of the sole-centre height
     floor_percentile: float = 2.0

@@ -75,6 +75,55 @@ def test_support_phases_footprints_and_codes():
     assert len(lf) == 2 and np.isclose(lf[1].position[0], 0.3) and abs(lf[1].yaw) < 1e-9
 
 
+def test_short_shuffle_is_merged_into_the_stance_by_default():
+    # a 0.12 s lift (the modern dance's shuffles) is no step for the robot: merged by default
+    # (min_swing_s 0.16 s); the old 0.05 s threshold keeps it as a swing
+    T = 300
+    n = int(round(0.12 * RATE))
+    lh = np.zeros(T)
+    lh[100:100 + n] = 0.08 * np.sin(np.linspace(0, np.pi, n + 2)[1:-1])
+    sole, R = _feet(T, lh, np.zeros(T))
+    mid = 100 + n // 2
+    merged = detect_support(sole, R, RATE, SupportOptions(floor_z=0.0))
+    assert merged.support[mid] == DOUBLE
+    assert len([f for f in merged.footprints if f.foot == "left"]) == 1
+    kept = detect_support(sole, R, RATE, SupportOptions(floor_z=0.0, min_swing_s=0.05))
+    assert kept.support[mid] == RIGHT
+    assert len([f for f in kept.footprints if f.foot == "left"]) == 2
+
+
+def test_unreachable_swing_sole_gives_up_orientation_before_height():
+    # a swing foot yawed and rolled beyond the leg's range: the plain IK (rotation weight 0.3 m/rad)
+    # leaves the sole ~6 mm below its target (into the floor); with swing_rot_weight (the mapping's
+    # default via LowerBodyOptions) the orientation is given up first and the sole stays at height
+    import pinocchio as pin
+
+    from retarget_ros.lower_body import LowerBodyOptions, leg_ik_trajectory
+    from retarget_ros.robot_model import rot_z
+
+    g1 = RobotModel.load("g1")
+    ch = g1.leg_chain("left")
+    ch.fk(g1.q_joints_initial()[ch.idx])
+    p0, _ = ch.pose("sole")
+    pel, Rp = np.zeros((1, 3)), np.eye(3)[None]
+    fR = (rot_z(1.0) @ pin.exp3(np.array([-1.0, 0.0, 0.0])))[None]
+    swing = np.zeros(1, bool)
+    w = LowerBodyOptions().swing_rot_weight
+    assert w is not None and w < 0.3
+    sink = {}
+    for key, weight in (("plain", None), ("swing", w)):
+        q, ep, er, ok = leg_ik_trajectory(g1, pel, Rp, p0[None], fR, "left", restart_mask=swing, swing_rot_weight=weight)
+        ch.fk(q[0])
+        sink[key] = p0[2] - ch.position("sole")[2]
+        assert not ok[0]
+    assert sink["plain"] > 0.005
+    assert sink["swing"] < 0.002
+    # stance frames (restart_mask True) keep the plain weighting
+    q_st, *_ = leg_ik_trajectory(g1, pel, Rp, p0[None], fR, "left", restart_mask=~swing, swing_rot_weight=w)
+    q_pl, *_ = leg_ik_trajectory(g1, pel, Rp, p0[None], fR, "left", restart_mask=~swing)
+    assert np.allclose(q_st, q_pl)
+
+
 def test_flight_raises_with_frames_and_short_flight_is_bridged():
     T = 300
     h = np.zeros(T)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+from ..footprint import FLIGHT, LEFT, RIGHT
 from ..lower_body import leg_ik
 from ..support_polygon import support_polygon
 from .foot_impedance import FootImpedance, desired_normal_forces
