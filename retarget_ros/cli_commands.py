@@ -44,7 +44,7 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_perform)
 
     d = sub.add_parser("demo", help="the main job: all six nodes on a clip, output bag and report")
-    d.add_argument("source", nargs="?", help="bag or mocap file (default: the bundled CMU salsa)")
+    d.add_argument("source", nargs="?", help="bag or mocap file (default: bags/cmu_05_02_modern_dance_5s)")
     d.add_argument("--robot", default="g1")
     d.add_argument("--rate", type=float, default=1.0, help="replay rate factor")
     d.add_argument("-o", "--output", default="out/demo", help="report folder")

@@ -37,7 +37,6 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .errors import InputError
 from .footprint import FEET
@@ -50,6 +49,7 @@ from .lower_body import (
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
+from .support_polygon import matrix_to_quat
 from .upper_body_ik import (
     HumanUpperBody,
     UpperBodyOptions,
@@ -280,10 +280,6 @@ def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray
 # The mapping
 # --------------------------------------------------------------------------------------------
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R).as_quat()  # xyzw
-
-
 def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.ndarray,
                   options: KinematicOptions | None = None) -> KinematicResult:
     """Map an actor motion onto ``robot`` (paper Sec. III). See the module docstring."""
@@ -340,9 +336,9 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
         q[:, ids] = up.q[g]
     motion = RobotMotion(
         robot=robot.name, rate_hz=rate, joint_names=list(robot.joint_names), q_joints=q,
-        pelvis_position=low.pelvis_pos, pelvis_quat=_quat(low.pelvis_R),
-        left_foot_position=low.foot_pos["left"], left_foot_quat=_quat(low.foot_R["left"]),
-        right_foot_position=low.foot_pos["right"], right_foot_quat=_quat(low.foot_R["right"]),
+        pelvis_position=low.pelvis_pos, pelvis_quat=matrix_to_quat(low.pelvis_R),
+        left_foot_position=low.foot_pos["left"], left_foot_quat=matrix_to_quat(low.foot_R["left"]),
+        right_foot_position=low.foot_pos["right"], right_foot_quat=matrix_to_quat(low.foot_R["right"]),
         support=sup.support, zmp_desired=zmp_d, footprints=low.footprints,
         actor_pelvis_scaled=low.pelvis_scaled, clip=o.clip or source)
 

@@ -39,7 +39,7 @@ from .balance.orientation_pi import quat_xyzw_to_rpy
 from .footprint import DOUBLE, LEFT, RIGHT
 from .robot_motion import RobotMotion
 from .sim import SimRobot
-from .support_polygon import quat_to_matrix, signed_margin
+from .support_polygon import matrix_to_quat, quat_to_matrix, signed_margin
 from .zmp_trajectory import ZmpTrajectory
 
 GRAVITY = 9.81
@@ -179,7 +179,7 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
         for i, f in enumerate(("left", "right")):
             w = st.feet[f]
             foot_pos[f][k] = w.point
-            foot_quat[f][k] = _R_to_quat(w.rotation)
+            foot_quat[f][k] = matrix_to_quat(w.rotation)
             fz[k, i] = w.force[2]
         support[k] = (LEFT if st.contact["left"] else 0) | (RIGHT if st.contact["right"] else 0)
         if "pelvis_zmp" in dbg:
@@ -227,23 +227,6 @@ def _initial_velocity(motion: RobotMotion, robot) -> np.ndarray:
     return v
 
 
-def _R_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> xyzw (Shepperd)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * np.sqrt(t + 1.0)
-        return np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-    q = np.empty(4)
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return q
-
-
 def synthetic_sway_motion(robot, duration_s: float = 4.0, rate_hz: float = 100.0, amplitude: float = 0.03,
                           frequency_hz: float = 0.5, axis: int = 1, ramp_s: float = 0.5) -> RobotMotion:
     """A dynamically consistent test clip: double support on the initial feet, the pelvis swaying
@@ -273,7 +256,7 @@ def synthetic_sway_motion(robot, duration_s: float = 4.0, rate_hz: float = 100.0
     com = np.array([robot.com(np.concatenate([pelvis[k], q0[3:7], qj[k]])) for k in range(T)])
     dd = np.gradient(np.gradient(com[:, :2], 1 / rate_hz, axis=0), 1 / rate_hz, axis=0)
     zmp = com[:, :2] - com[:, 2:3] / GRAVITY * dd
-    ql, qr = _R_to_quat(Rl), _R_to_quat(Rr)
+    ql, qr = matrix_to_quat(Rl), matrix_to_quat(Rr)
     return RobotMotion(
         robot=robot.name, rate_hz=rate_hz, joint_names=list(robot.joint_names), q_joints=qj,
         pelvis_position=pelvis, pelvis_quat=np.tile(q0[3:7], (T, 1)),
@@ -350,7 +333,7 @@ def synthetic_step_motion(robot, swing_foot: str = "right", lift: float = 0.03, 
     com = np.array([robot.com(np.concatenate([pelvis[k], q0[3:7], qj[k]])) for k in range(T)])
     dd = np.gradient(np.gradient(com[:, :2], 1 / rate_hz, axis=0), 1 / rate_hz, axis=0)
     zmp = com[:, :2] - com[:, 2:3] / GRAVITY * dd
-    quats = {f: _R_to_quat(soles[f][1]) for f in ("left", "right")}
+    quats = {f: matrix_to_quat(soles[f][1]) for f in ("left", "right")}
     return RobotMotion(
         robot=robot.name, rate_hz=rate_hz, joint_names=list(robot.joint_names), q_joints=qj,
         pelvis_position=pelvis, pelvis_quat=np.tile(q0[3:7], (T, 1)),

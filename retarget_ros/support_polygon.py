@@ -38,6 +38,14 @@ def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
     return R
 
 
+def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 4) quaternions xyzw (the project's convention)."""
+    from scipy.spatial.transform import Rotation
+
+    R = np.asarray(R, float)
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(R.shape[:-2] + (4,))
+
+
 def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
     """Ground-plane corners (..., 4, 2) of the sole rectangle(s), counter-clockwise seen from above."""
     R = quat_to_matrix(quat_xyzw)

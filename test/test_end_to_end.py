@@ -12,16 +12,17 @@ REQUIRED = {"clip": str, "robot": str, "frames": int, "duration_s": float, "fell
             "stance_foot_slide_max_m": float, "timings_s": dict}
 
 
-def test_demo_on_a_real_clip_writes_a_full_report(short_dance_bag, tmp_path, domain_id, ros_env):
+def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
+    """The README's main job: no clip given, so the bundled default (first 5 s of the CMU modern dance)."""
     out = tmp_path / "report"
-    res = subprocess.run([sys.executable, "-m", "retarget_ros.cli", "demo", str(short_dance_bag), "-o", str(out),
+    res = subprocess.run([sys.executable, "-m", "retarget_ros.cli", "demo", "-o", str(out),
                           "--domain-id", str(domain_id)], env=ros_env, capture_output=True, text=True, timeout=600)
     assert res.returncode in (0, 6), res.stdout[-3000:] + res.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
     for key, kind in REQUIRED.items():
         assert isinstance(metrics[key], kind) or (kind is float and isinstance(metrics[key], int)), (key, metrics[key])
-    assert metrics["clip"] == "dance3s" and metrics["robot"] == "g1"
-    assert metrics["frames"] == 300 and abs(metrics["duration_s"] - 3.0) < 1e-6
+    assert metrics["clip"] == "cmu_05_02_modern_dance_5s" and metrics["robot"] == "g1"
+    assert metrics["frames"] == 500 and abs(metrics["duration_s"] - 5.0) < 1e-6
     assert metrics["joint_limit_violations"] == 0
     assert metrics["stance_foot_slide_max_m"] < 0.005
     for stage in ("replay", "kinematic_mapping_node", "dynamic_mapping_service", "performance", "total"):
@@ -30,8 +31,8 @@ def test_demo_on_a_real_clip_writes_a_full_report(short_dance_bag, tmp_path, dom
         assert (out / fig).stat().st_size > 10_000, fig
     assert (out / "run_bag").is_dir()
     # The robot performs the clip: no fall, measured ZMP inside the support polygon. The issue's
-    # target is 99 %; on this clip G1 measures about 92 % today, so 90 % guards what works.
+    # target is 99 %; through the graph G1 measures 98.6 % on this clip today, so 97 % guards it.
     assert metrics["fell"] is False, metrics["fall_reason"]
-    assert metrics["zmp_in_support_fraction"] >= 0.90
+    assert metrics["zmp_in_support_fraction"] >= 0.97
     assert res.returncode == 0
     assert "zmp_in_support_fraction" in res.stdout  # the printed summary table

@@ -15,7 +15,9 @@ from ..graph_spec import graph_nodes
 from ..orchestrator import Graph, NodeDied, install_stop_signals
 from .graph_probe import GraphProbe
 
-DEFAULT_CLIP = PACKAGE_ROOT / "bags" / "cmu_05_02_modern_dance"
+# The first 5 s of the CMU modern dance: G1 performs it without falling (the whole 9.4 s clip
+# it does not yet; pass bags/cmu_05_02_modern_dance to see that).
+DEFAULT_CLIP = PACKAGE_ROOT / "bags" / "cmu_05_02_modern_dance_5s"
 
 
 class Progress:
