@@ -11,11 +11,11 @@ import time
 
 import psutil
 import pytest
-from retarget_msgs.msg import RobotMotion as RobotMotionMsg
+from retarget_msgs.msg import MocapFrame, RobotMotion as RobotMotionMsg
 
 from retarget_ros.graph_spec import graph_nodes
 from retarget_ros.orchestrator import Graph
-from retarget_ros.ros.qos import LATCHED
+from retarget_ros.ros.qos import LATCHED, STREAM
 from ros_helpers import RosProbe, wait_for_line
 
 
@@ -29,14 +29,18 @@ def test_node_killed_mid_demo_is_named_and_bag_stays_readable(short_dance_bag, t
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
     reader.start()
+    probe = RosProbe(domain_id)
     try:
-        assert wait_for_line(lines, "replaying 'dance3s'", 90), "".join(lines)
+        # Kill mid-run: once frames are flowing (and so being recorded).
+        _, flowing = probe.collect(MocapFrame, "/mocap/frames", STREAM, until=lambda ms: len(ms) >= 30)
+        assert flowing.wait(90), "".join(lines)
         victim = [c for c in psutil.Process(proc.pid).children(recursive=True)
                   if "retarget_ros.nodes.human_zmp_estimator" in " ".join(c.cmdline())]
         assert victim
         victim[0].kill()
         code = proc.wait(timeout=60)
     finally:
+        probe.close()
         if proc.poll() is None:
             proc.kill()
     reader.join(5)
