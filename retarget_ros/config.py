@@ -42,18 +42,18 @@ def load_ros_params(path: str | Path, node_name: str | None = None) -> dict:
             section = doc[key]
             if not isinstance(section, dict) or "ros__parameters" not in section:
                 raise ConfigError(f"{path}: section '{key}' has no 'ros__parameters'")
-            _merge(params, section["ros__parameters"])
+            params = merged(params, section["ros__parameters"])
     if not params:
         raise ConfigError(f"{path}: no 'ros__parameters' under '/**'" + (f" or '{node_name}'" if node_name else ""))
     return params
 
 
-def _merge(into: dict, new: dict) -> None:
-    for k, v in new.items():
-        if isinstance(v, dict) and isinstance(into.get(k), dict):
-            _merge(into[k], v)
-        else:
-            into[k] = v
+def merged(base: dict, overrides: dict | None) -> dict:
+    """A new dict: ``base`` with ``overrides`` merged in, nested maps merged key by key."""
+    out = dict(base)
+    for k, v in (overrides or {}).items():
+        out[k] = merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def resolve_named(kind: str, name_or_path: str) -> Path:

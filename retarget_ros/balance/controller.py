@@ -27,11 +27,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config import merged
 from ..footprint import FLIGHT, LEFT, RIGHT
 from ..lower_body import leg_ik
 from ..support_polygon import support_polygon
 from .foot_impedance import FootImpedance, desired_normal_forces
-from .orientation_pi import OrientationPI, matrix_to_rpy, quat_xyzw_to_rpy, rpy_to_matrix
+from .orientation_pi import (
+    OrientationPI,
+    matrix_to_rpy,
+    quat_xyzw_to_rpy,
+    rpy_to_matrix,
+)
 from .pelvis_zmp import PelvisZmpController
 
 FEET = ("left", "right")
@@ -52,23 +58,13 @@ DEFAULT_GAINS: dict = {
 }
 
 
-def _merge(into: dict, new: dict | None) -> dict:
-    out = dict(into)
-    for k, v in (new or {}).items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
 def load_gains(path=None, node_name: str | None = None) -> dict:
     """Gains from a ROS param file (``/**: ros__parameters: balance: {...}``; default
     config/controllers/default.yaml) merged over DEFAULT_GAINS. Also returns ``enabled``."""
     from ..config import config_dir, load_ros_params
 
     p = load_ros_params(path or (config_dir() / "controllers" / "default.yaml"), node_name)
-    return _merge(DEFAULT_GAINS, p.get("balance", {}))
+    return merged(DEFAULT_GAINS, p.get("balance", {}))
 
 
 def _R(q) -> np.ndarray:
@@ -102,7 +98,7 @@ class BalanceController:
     def __init__(self, robot, motion, gains: dict | None = None, enabled: dict | None = None):
         self.robot = robot
         self.motion = motion
-        self.gains = _merge(DEFAULT_GAINS, gains)
+        self.gains = merged(DEFAULT_GAINS, gains)
         en = {c: True for c in CONTROLLERS}
         en.update(self.gains.get("enabled", {}) or {})
         en.update(enabled or {})

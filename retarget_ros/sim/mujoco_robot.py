@@ -51,6 +51,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..config import merged
+
 GRAVITY = 9.81
 FEET = ("left", "right")
 
@@ -75,16 +77,6 @@ SIM_DEFAULTS: dict = {
     "integrator": "implicitfast",
     "offscreen_size": [640, 480],
 }
-
-
-def _merge(into: dict, new: dict) -> dict:
-    out = dict(into)
-    for k, v in (new or {}).items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
 
 
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
@@ -195,7 +187,7 @@ class SimRobot:
             robot = RobotModel.load(robot)
         self.robot = robot
         cfg = getattr(robot, "config", {}) or {}
-        self.params = _merge(_merge(SIM_DEFAULTS, cfg.get("sim", {}) or {}), params or {})
+        self.params = merged(merged(SIM_DEFAULTS, cfg.get("sim", {}) or {}), params or {})
         self.control_rate_hz = float(control_rate_hz)
         self.control_dt = 1.0 / self.control_rate_hz
         self.n_substeps = max(1, int(math.ceil(self.control_dt / float(self.params["max_physics_dt"]) - 1e-9)))
