@@ -67,13 +67,14 @@ def test_pause_and_resume(synthetic_bag, domain_id):
         arrived = threading.Event()
         while len(frames) < 10:
             arrived.wait(0.01)
-        assert probe.call(Trigger, "/mocap_player/pause", Trigger.Request()).success
-        at_pause = len(frames)
-        # Nothing may arrive while paused: watch a window of 0.5 s (a measurement, not a sync).
+        answer = probe.call(Trigger, "/mocap_player/pause", Trigger.Request())
+        assert answer.success
+        paused_at = int(answer.message.rsplit(" ", 1)[-1])  # "paused at frame N": N is the next to send
+        # No frame from N on may arrive while paused: watch a window of 0.5 s (a measurement, not a sync).
         arrived.wait(0.5)
-        seen_while_paused["n"] = len(frames) - at_pause
+        seen_while_paused["n"] = sum(f.frame_index >= paused_at for f in frames)
         assert probe.call(Trigger, "/mocap_player/resume", Trigger.Request()).success
 
     frames, _, _ = _run_player(synthetic_bag, domain_id, {"rate": 1.0}, _ended(1), actions=pause_then_resume)
-    assert seen_while_paused["n"] <= 1  # at most the frame in flight when the pause landed
+    assert seen_while_paused["n"] == 0
     assert [f.frame_index for f in frames] == list(range(120))  # resumed where it stopped, none lost

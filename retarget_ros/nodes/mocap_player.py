@@ -51,6 +51,8 @@ class MocapPlayer(Node):
         self.clip_pub = self.create_publisher(ClipInfo, CLIP_TOPIC, LATCHED_QOS)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.get_parameter("publish_clock").value else None
         self._running = threading.Event()
+        self._gate = threading.Lock()  # a frame is sent, or a pause takes effect, never both at once
+        self._next_index = 0
         self._stop = threading.Event()
         self._started = False
         self.create_service(Trigger, "~/start", self._on_start)
@@ -74,8 +76,10 @@ class MocapPlayer(Node):
         return resp
 
     def _on_pause(self, _req, resp):
-        self._running.clear()
-        resp.success, resp.message = True, "paused"
+        # Under the gate: the frame being sent, if any, is out before we answer, and none after.
+        with self._gate:
+            self._running.clear()
+            resp.success, resp.message = True, f"paused at frame {self._next_index}"
         return resp
 
     def _on_resume(self, _req, resp):
@@ -101,22 +105,28 @@ class MocapPlayer(Node):
             wall_t0 = time.monotonic()
             paused_total = 0.0
             for k, frame in enumerate(self.frames[first:]):
-                if not self._running.is_set():
+                while True:
+                    due = wall_t0 + paused_total + k / (rate_hz * self.rate_factor)
+                    delay = due - time.monotonic()
+                    if delay > 0 and self._stop.wait(delay):  # pacing, not synchronisation
+                        return
+                    with self._gate:
+                        sent = self._running.is_set()
+                        if sent:
+                            stamp = time_msg(sim_t0 + k / rate_hz)
+                            if self.clock_pub is not None:
+                                self.clock_pub.publish(Clock(clock=stamp))
+                            frame.header.stamp = stamp
+                            frame.clip_id = clip_id
+                            self.frame_pub.publish(frame)
+                            self._next_index = frame.frame_index + 1
+                    if sent:
+                        break
                     t_pause = time.monotonic()
                     while not self._running.wait(0.1):
                         if self._stop.is_set():
                             return
                     paused_total += time.monotonic() - t_pause
-                due = wall_t0 + paused_total + k / (rate_hz * self.rate_factor)
-                delay = due - time.monotonic()
-                if delay > 0 and self._stop.wait(delay):  # pacing, not synchronisation
-                    return
-                stamp = time_msg(sim_t0 + k / rate_hz)
-                if self.clock_pub is not None:
-                    self.clock_pub.publish(Clock(clock=stamp))
-                frame.header.stamp = stamp
-                frame.clip_id = clip_id
-                self.frame_pub.publish(frame)
             sim_t0 += (len(self.frames) - first) / rate_hz
             self._announce(ClipInfo.EVENT_END, clip_id, sim_t0)
             self.get_logger().info(f"clip '{clip_id}' ended ({len(self.frames) - first} frames)")
