@@ -230,11 +230,8 @@ def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray
     return _orthonormalize(_lowpass(R, rate, cutoff))
 
 
-def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
-    """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
-    re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
-    P = lambda x: _lowpass(x, rate, cutoff)
-    Rr = lambda x: _lowpass_rot(x, rate, cutoff)
+def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, P, Rr):
+    """The actor with ``P`` applied to every position trajectory and ``Rr`` to every rotation one."""
     lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
                         P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
                         None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
@@ -242,6 +239,15 @@ def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cuto
                         {s: P(v) for s, v in upper.wrist.items()},
                         None if upper.hand_R is None else {s: Rr(v) for s, v in upper.hand_R.items()},
                         lo.pelvis_R, Rr(upper.torso_R), Rr(upper.head_R), upper.arm_length)
+    return lo, up
+
+
+def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
+    """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
+    re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
+    P = lambda x: _lowpass(x, rate, cutoff)
+    Rr = lambda x: _lowpass_rot(x, rate, cutoff)
+    lo, up = _map_actor(lower, upper, P, Rr)
     return lo, up
 
 
@@ -265,13 +271,7 @@ def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray
     t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
     P = lambda x: _resample_pos(x, t_old, t_new)
     Rr = lambda x: _resample_rot(x, t_old, t_new)
-    lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
-                        P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
-                        None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
-    up = HumanUpperBody({s: P(v) for s, v in upper.shoulder.items()}, {s: P(v) for s, v in upper.elbow.items()},
-                        {s: P(v) for s, v in upper.wrist.items()},
-                        None if upper.hand_R is None else {s: Rr(v) for s, v in upper.hand_R.items()},
-                        lo.pelvis_R, Rr(upper.torso_R), Rr(upper.head_R), upper.arm_length)
+    lo, up = _map_actor(lower, upper, P, Rr)
     z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(2)])
     return lo, up, z
 
