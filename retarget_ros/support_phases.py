@@ -25,6 +25,13 @@ of the foot lifts the heel and toe landmarks). The paper assumes at least one fo
 ``max_bridge_s`` (0.05 s) is bridged by keeping the lower foot down; a longer one raises
 :class:`~retarget_ros.errors.InputError` naming its frames.
 
+Direct foot-to-foot switches (``switch_double_s`` 0.1 s, not in the paper; 0: off): where the
+support goes from one foot to the other with no frame on both (the glide rule above makes these,
+1-3 frames apart in the CMU pirouette), both feet are kept down for ``switch_double_s`` around the
+switch (never closing a swing: one swing frame is kept). Measured (G1, CMU modern dance): the
+desired ZMP inside the support 94.5 % -> 99.8 % of the frames, measured ZMP inside in MuJoCo
+88 % -> 93 %, ZMP RMS 57 -> 34 mm (the fall at ~5.7 s, in the pirouette, remains).
+
 ``merge_after_glide`` (off by default): merge the 1-3 frame swings the glide rule leaves; measured
 worse (merging two footprints into their mean makes stance frames unreachable, 15 mm slide).
 
@@ -54,6 +61,7 @@ class SupportOptions:
     min_stance_s: float = 0.08  # shorter stances are dropped
     min_swing_s: float = 0.16  # shorter swings are merged into the stance (was 0.05; see the module doc)
     max_bridge_s: float = 0.05  # flight phases up to this are bridged (lower foot kept down)
+    switch_double_s: float = 0.1  # a direct foot-to-foot switch becomes a double support this long (0: off; see _insert_switch_double_support)
     floor_z: float | None = None  # None: per-foot low percentile of the sole-centre height
     floor_percentile: float = 2.0
     glide_as_contact: bool = True  # no foot at rest: a foot low on the floor (< h_off) but moving supports
@@ -216,17 +224,50 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
         more = f" and {len(long_flights) - 8} more" if len(long_flights) > 8 else ""
         raise InputError(f"flight phase (no foot on the ground) at frames {desc}{more}; the mapping assumes at "
                          f"least one foot down (longest bridged gap is {o.max_bridge_s:.2f} s)", source, long_flights[0][0])
+    observed = {f: contact[f].copy() for f in FEET}
+    switches = _insert_switch_double_support(contact, max(0, round(0.5 * o.switch_double_s * rate_hz)))
+    if switches:
+        notes.append(f"{switches} direct foot-to-foot switches given a double support of {o.switch_double_s:.2f} s")
     support = support_from_contacts(contact["left"], contact["right"])
     footprints: list[Footprint] = []
     for f in FEET:
         R = np.asarray(foot_rot[f], float)
         p = np.asarray(sole_pos[f], float)
         for a, b in runs(contact[f]):
-            pos = p[a:b + 1].mean(axis=0)
+            seen = observed[f][a:b + 1]
+            # the footprint is where the foot was seen down (not where an added double support began)
+            pos = p[a:b + 1][seen].mean(axis=0) if seen.any() else p[a:b + 1].mean(axis=0)
             pos[2] = floor[f]
             footprints.append(Footprint(f, a, b, pos, mean_yaw(R[a:b + 1])))
     footprints.sort(key=lambda fp: (fp.start_frame, fp.foot))
     return SupportResult(support, contact, footprints, floor, height, speed, bridged_frames=bridged, glide_frames=glided, notes=notes)
+
+
+def _insert_switch_double_support(contact: dict[str, np.ndarray], half: int) -> int:
+    """In place: where the support goes straight from one foot to the other (no frame with both
+    down), the leaving foot stays down ``half`` frames longer and the arriving one comes down
+    ``half`` frames earlier, each without closing its own swing (one swing frame is kept: closing
+    it would merge two footprints of a gliding foot into one, measured 54 mm stance slide on the
+    modern dance). A direct switch asks the ZMP to jump between the feet in one frame (and its
+    cubic blend puts the ZMP between them while one foot is down); the glide rule gives the CMU
+    modern dance's pirouette such switches 1-3 frames apart. Returns the switches treated."""
+    if half <= 0:
+        return 0
+    left, right = contact["left"], contact["right"]
+    T = len(left)
+    single = np.where(left & ~right, 1, np.where(right & ~left, 2, 0))
+    n = 0
+    for c in range(1, T):
+        if single[c - 1] and single[c] and single[c - 1] != single[c]:
+            leaving, arriving = (left, right) if single[c - 1] == 1 else (right, left)
+            later = np.flatnonzero(leaving[c:])
+            stop = c + int(later[0]) - 1 if later.size else T  # keep the frame before its next contact a swing
+            leaving[c:min(c + half, stop)] = True
+            earlier = np.flatnonzero(arriving[:c])
+            start = int(earlier[-1]) + 2 if earlier.size else 0  # keep the frame after its last contact a swing
+            arriving[max(c - half, start):c] = True
+            n += 1
+    return n
 
 
 def mean_yaw(R: np.ndarray) -> float:
