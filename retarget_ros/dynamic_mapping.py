@@ -46,6 +46,19 @@ such frames the pendulum CoM is not met (``com_unreached_frames``, status
 (``smooth_constrained_s``) and the legs re-fitted, which removes the kinks (huge accelerations)
 the per-frame resolution leaves at constraint boundaries.
 
+Reach relief (``reach_relief_rounds``, not in the paper, on): where the CoM is still unreached
+after the iteration, the pelvis is lowered there (smooth window, by the shortfall, at most
+``reach_relief_max_m``) and the mapping run again; a round is kept only when fewer frames stay
+unreached. Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
+median error 49 -> 0.3 mm; on the dances no round was kept (their unreached frames are limited by
+the ankles and the swing leg, not the knee).
+
+Swing legs riding the pelvis (``swing_rides_pelvis``, off): a swing leg keeps its joint angles and
+its sole moves with the pelvis shift (faded in/out over ``swing_ride_ramp_s`` at lift-off and
+touch-down), so a kicked, straight swing leg cannot hold the pelvis back. Planned ZMP inside on the
+full modern dance (G1) 66 % -> 87 %, but in MuJoCo worse (Talos falls at 2.0 s instead of 5.9 s;
+G1 walk and salsa plans worse), so it is an option.
+
 Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
 ``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
 
@@ -64,7 +77,7 @@ from scipy.spatial.transform import Rotation
 
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
-from .footprint import FLIGHT
+from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import finite_difference_velocities, zmp_from_wrench
 from .robot_motion import RobotMotion
 from .support_polygon import fraction_inside, signed_margin
@@ -103,6 +116,11 @@ class DynamicOptions:
     ground_z: float = 0.0
     gravity: float = GRAVITY
     zdd_min_fraction_g: float = 0.8  # CoM z'' is clipped to >= -0.8 g for the pendulum (Eq. 7 singular at -g)
+    swing_rides_pelvis: bool = False  # swing legs keep their angles (soles move with the pelvis shift) instead of holding the pelvis back (not in the paper; off: measured worse in MuJoCo, see the module doc)
+    swing_ride_ramp_s: float = 0.1  # ... fading in after lift-off and out before touch-down over this time
+    reach_relief_rounds: int = 3  # rounds lowering the pelvis where the legs cannot reach the CoM (0: off; see map_dynamic)
+    reach_relief_max_m: float = 0.10  # total lowering cap
+    reach_relief_sigma_s: float = 0.15  # Gaussian sigma of the lowering window
 
 
 @dataclass
@@ -133,6 +151,8 @@ class DynamicResult:
     input_zmp_rms_error_m: float = float("nan")  # multibody ZMP of the INPUT motion vs desired (before the mapping)
     zmp_undefined_frames: int = 0  # supported frames whose output f_z < 5 % m g (ZMP undefined, excluded from RMS)
     pendulum_zmp_rms_error_m: float = float("nan")  # Eq. 7 ZMP of the output CoM vs desired (model consistency)
+    pelvis_lowered_frames: int = 0  # frames whose pelvis the reach relief lowered
+    pelvis_lowered_max_m: float = 0.0
     messages: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -319,11 +339,13 @@ def _foot_errors(kin: _Kinematics, target_pos, target_R) -> np.ndarray:
 ROT_WEIGHT = 0.3  # m/rad: sole orientation error weight vs position in the (locked-joint) leg solves
 
 
-def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt):
+def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding=None):
     """Leg responses A (T,6,2), foot corrections W (T,6) per leg and the pelvis step d (T,2).
 
     ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit). Weighted,
     damped least squares (position before orientation) so a locked joint costs orientation first.
+    ``riding[k]`` (T,) in [0, 1]: the fraction of the pelvis step leg k's sole follows (1: the leg
+    keeps its angles; a swing leg mid-swing: its foot must not hold the pelvis back).
     """
     J_emb = kin.Jc[:, :2, :3] @ base_xy_to_local  # (T,2,2): CoM w.r.t. pelvis xy, legs frozen
     rhs = com_des[:, :2] - kin.com[:, :2]
@@ -335,11 +357,14 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt):
         e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
                            max(opt.damping, 1e-12) + 1e-3 * e2)
-        A.append(X[:, :, :2])
-        W.append(X[:, :, 2])
+        keep = 1.0 if riding is None else 1.0 - riding[k]
+        A.append(X[:, :, :2] * keep[..., None, None] if riding is not None else X[:, :, :2])
+        W.append(X[:, :, 2] * keep[..., None] if riding is not None else X[:, :, 2])
         # sole residual after the step, r0 - R d (zero when the leg can follow: 6 free joints)
-        Rs.append(wt * (Jl @ A[k] - Jlb))
-        r0s.append(wt[..., 0] * (np.einsum("tij,tj->ti", Jl, W[k]) - err[k]))
+        # a riding sole does not hold the pelvis back at all (its leg follows only what it can)
+        bound = 1.0 if riding is None else (riding[k] == 0).astype(float)
+        Rs.append(wt * (Jl @ A[k] - Jlb) * (bound[..., None, None] if riding is not None else 1.0))
+        r0s.append(wt[..., 0] * (np.einsum("tij,tj->ti", Jl, W[k]) - err[k]) * (bound[..., None] if riding is not None else 1.0))
         Jcl = kin.Jc[:, :2, leg_c[k]]  # (T,2,6)
         J_emb -= Jcl @ A[k]  # legs follow the pelvis with the soles fixed
         rhs -= np.einsum("tij,tj->ti", Jcl, W[k])
@@ -358,9 +383,10 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt):
     return A, W, d
 
 
-def _reach_project(kin, d, target_pos, target_R, opt):
+def _reach_project(kin, d, target_pos, target_R, opt, riding=None):
     """Limit the pelvis step so |hip_xy + d - ankle_xy| <= r (stretched leg, fixed heights);
-    never tighter than the current distance (d = 0 always allowed). Returns (d, limited mask)."""
+    never tighter than the current distance (d = 0 always allowed); legs ``riding`` the pelvis
+    do not limit it. Returns (d, limited mask)."""
     d_free = d.copy()
     centres, radii = [], []
     for k in range(2):
@@ -369,7 +395,8 @@ def _reach_project(kin, d, target_pos, target_R, opt):
         dz = kin.hip_pos[k][:, 2] - ankle[:, 2]
         r = np.sqrt(np.maximum((opt.reach_fraction * kin.reach[k]) ** 2 - dz**2, 0.0))
         centres.append(c)
-        radii.append(np.maximum(r, np.linalg.norm(c, axis=1)))
+        r = np.maximum(r, np.linalg.norm(c, axis=1))
+        radii.append(r if riding is None else np.where(riding[k] > 0, np.inf, r))
     for _ in range(4):  # alternating projections onto the two discs
         for c, r in zip(centres, radii):
             v = d - c
@@ -378,7 +405,28 @@ def _reach_project(kin, d, target_pos, target_R, opt):
     return d, np.linalg.norm(d - d_free, axis=1) > 1e-9
 
 
-def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c, all_leg_q, lo, hi, opt):
+def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np.ndarray]:
+    """Per leg (T,) in [0, 1]: 0 in stance, rising to 1 (smoothstep over ``ramp_s``) after a
+    lift-off and back to 0 before the touch-down, so the sole meets its footprint again."""
+    from .lower_body import smoothstep
+    from .support_phases import runs
+
+    T = len(support)
+    n = max(1.0, ramp_s * rate_hz)
+    out = []
+    for bit in (LEFT, RIGHT):
+        w = np.zeros(T)
+        for a, b in runs((support & bit) == 0):
+            i = np.arange(a, b + 1)
+            from_lift = (i - a + 1) if a > 0 else np.full(len(i), np.inf)
+            to_land = (b + 1 - i) if b < T - 1 else np.full(len(i), np.inf)
+            w[a:b + 1] = smoothstep(np.minimum(from_lift, to_land) / n)
+        out.append(w)
+    return out
+
+
+def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c, all_leg_q, lo, hi, opt,
+                     riding=None):
     """One batched Newton step of the embedded-motion kinematic resolution (module doc, step 3),
     joint-limit aware: leg joints that the step would push past a limit are locked and the step
     re-solved. Updates q in place; returns the pelvis shifts d (T, 2), the number of leg values
@@ -390,8 +438,8 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     hi_k = [hi[6 * k:6 * k + 6] for k in range(2)]
     tol = 1e-6
     for attempt in range(2):
-        A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt)
-        d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt)
+        A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding)
+        d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt, riding)
         dq = [(W[k] - np.einsum("tij,tj->ti", A[k], d)) * free[k] for k in range(2)]
         if attempt == 0 and opt.clamp_joint_limits:
             # active set: lock the joints that sit at a limit and are pushed further out
@@ -423,8 +471,9 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     return d, clamped, reach_limited
 
 
-def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt) -> None:
-    """One damped, limit-aware Newton step of the legs alone (pelvis fixed) towards the soles."""
+def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding=None) -> None:
+    """One damped, limit-aware Newton step of the legs alone (pelvis fixed) towards the soles;
+    legs ``riding`` the pelvis keep (that fraction of) their angles."""
     err = _foot_errors(kin, target_pos, target_R)
     wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
     for k in range(2):
@@ -440,6 +489,8 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt) -> 
             if not push.any():
                 break
             free = free * (1.0 - push)
+        if riding is not None:
+            dq = dq * (1.0 - riding[k])[:, None]
         big = np.abs(dq).max(axis=1)
         sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
         q[:, leg_q[k]] = np.clip(qk + sc[:, None] * dq, lo_k, hi_k)
@@ -450,8 +501,55 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt) -> 
 # --------------------------------------------------------------------------------------------
 
 def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = None) -> DynamicResult:
-    """Fig. 4 iteration; see the module doc. Non-convergence is a status, not an exception."""
+    """Fig. 4 iteration; see the module doc. Non-convergence is a status, not an exception.
+
+    Not in the paper (``reach_relief_rounds``; 0: off): where the legs cannot carry the pelvis to
+    the pendulum CoM (a stance knee at its straight limit: the pelvis height of the kinematic
+    mapping is too high for the shift the ZMP asks), the pelvis is lowered there (a smooth
+    window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
+    again from that motion; a round is kept only if it leaves fewer frames unreached."""
     opt = options or DynamicOptions()
+    res = _map_dynamic_once(motion, robot, opt)
+    lowered = np.zeros(motion.frame_count)
+    # a lowered pelvis moves the soles of the input's leg angles: from here the soles are targets
+    feet = {k: getattr(res.motion, k) for k in ("left_foot_position", "left_foot_quat", "right_foot_position",
+                                                 "right_foot_quat")}
+    opt_relief = replace(opt, foot_targets="motion")
+    for rnd in range(max(0, opt.reach_relief_rounds)):
+        if res.com_desired is None or res.status == "diverged":
+            break
+        short = np.linalg.norm(res.motion.com[:, :2] - res.com_desired[:, :2], axis=1)
+        need = np.where(short > 5e-3, short, 0.0)
+        if not need.any():
+            break
+        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+        sigma = max(1.0, opt.reach_relief_sigma_s * motion.rate_hz)
+        window = maximum_filter1d(need, size=int(4 * sigma) + 1, mode="nearest")
+        step = np.minimum(gaussian_filter1d(window, sigma, mode="nearest"), opt.reach_relief_max_m - lowered)
+        step = np.maximum(step, 0.0)
+        if step.max() < 1e-3:
+            break
+        pelvis = np.asarray(motion.pelvis_position, float).copy()
+        pelvis[:, 2] -= lowered + step
+        trial = _map_dynamic_once(replace(motion, pelvis_position=pelvis, **feet), robot, opt_relief)
+        if trial.com_unreached_frames >= res.com_unreached_frames or trial.status == "diverged":
+            res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
+                                f"left {trial.com_unreached_frames} frames unreached (before {res.com_unreached_frames}): not kept")
+            break
+        lowered += step
+        trial.messages.append(f"reach relief round {rnd + 1}: pelvis lowered up to {1e3 * lowered.max():.0f} mm in "
+                              f"{int(np.sum(lowered > 1e-3))} frames; CoM unreached in {trial.com_unreached_frames} frames "
+                              f"(before {res.com_unreached_frames})")
+        trial.messages[:0] = [m for m in res.messages if m.startswith("reach relief")]
+        trial.timings_s = {k: trial.timings_s.get(k, 0.0) + res.timings_s.get(k, 0.0) for k in trial.timings_s}
+        res = trial
+    res.pelvis_lowered_frames = int(np.sum(lowered > 1e-3))
+    res.pelvis_lowered_max_m = float(lowered.max()) if lowered.size else 0.0
+    return res
+
+
+def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> DynamicResult:
     if opt.zmp_method not in ZMP_METHODS:
         raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
     timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
@@ -510,6 +608,9 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     lo = np.concatenate([robot.q_lower[robot.leg_joint_ids[s]] for s in ("left", "right")])
     hi = np.concatenate([robot.q_upper[robot.leg_joint_ids[s]] for s in ("left", "right")])
     all_leg_q = np.concatenate(leg_q)
+    riding = None
+    if opt.swing_rides_pelvis:
+        riding = _swing_riding(np.asarray(motion.support), rate, opt.swing_ride_ramp_s)
     timings["setup"] += time.perf_counter() - t_start
 
     p_in = p_des.copy()
@@ -547,7 +648,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
                 t2 = time.perf_counter()
                 timings["com_solver"] += t2 - t1
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c,
-                                              all_leg_q, lo, hi, opt)
+                                                          all_leg_q, lo, hi, opt, riding)
                 nd = np.linalg.norm(d, axis=1)
                 reach_limited = int(reach_mask.sum())
                 step_sum += nd
@@ -638,7 +739,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
             smoothed = int(np.sum(w > 1e-3))
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt)
+                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding)
         timings["resolution"] += time.perf_counter() - t0
 
     # ---- not in the paper: the per-frame resolution (step caps, reach limits, joint limits) leaves
@@ -653,7 +754,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
             q[:, 0:2] = pelvis_in + _lowpass(q[:, 0:2] - pelvis_in, rate, opt.smooth_pelvis_hz)
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt)
+                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding)
         if opt.smooth_swing_hz:
             sup_codes = np.asarray(motion.support)
             for k, bit in enumerate((1, 2)):
@@ -669,6 +770,12 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     p_mb = zmp_from_wrench(com_out, dl, dk, kin.mass, opt.gravity, opt.ground_z)
     timings["multibody_zmp"] += time.perf_counter() - t0
     t0 = time.perf_counter()
+    if riding is not None:
+        # the swing soles went with the pelvis by design: measured against where they went
+        for k in range(2):
+            moved = riding[k] > 0
+            target_pos[k][moved] = kin.foot_pos[k][moved]
+            target_R[k][moved] = kin.foot_R[k][moved]
     ferr = _foot_errors(kin, target_pos, target_R)
     q_joints = np.asarray(motion.q_joints, float).copy()
     q_joints[:, :] = q[:, 7 + cols]

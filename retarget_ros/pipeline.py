@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,8 @@ class PipelineOptions:
     controllers: dict = field(default_factory=lambda: {"pelvis_zmp": True, "orientation": True, "foot_impedance": True})
     start_s: float | None = None
     end_s: float | None = None
+    kinematic: object | None = None  # KinematicOptions (its rate_hz/clip are set from here); None: defaults
+    dynamic: object | None = None  # DynamicOptions (its zmp_method is set from here); None: defaults
 
 
 @dataclass
@@ -102,20 +104,22 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     say(f"{clip}: human ZMP from the simplified human model ({timings['human_zmp']:.2f} s)")
 
     t = time.perf_counter()
-    kin = map_kinematic(landmarks, robot_model, human_zmp, KinematicOptions(rate_hz=o.rate_hz, clip=clip))
+    kin_opt = replace(o.kinematic or KinematicOptions(), rate_hz=o.rate_hz, clip=clip)
+    kin = map_kinematic(landmarks, robot_model, human_zmp, kin_opt)
     kin.motion.clip = clip
     timings["kinematic_mapping"] = time.perf_counter() - t
     say(f"{clip}: kinematic mapping: {kin.report.summary()}")
 
     t = time.perf_counter()
-    dyn = map_dynamic(kin.motion, robot_model, DynamicOptions(zmp_method=o.zmp_method))
+    dyn_opt = o.dynamic or DynamicOptions()
+    dyn = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method=o.zmp_method))
     timings["dynamic_mapping"] = time.perf_counter() - t
     say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")
 
     nak = None
     if o.compare_nakaoka:
         t = time.perf_counter()
-        nak = map_dynamic(kin.motion, robot_model, DynamicOptions(zmp_method="nakaoka"))
+        nak = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method="nakaoka"))
         timings["dynamic_mapping_nakaoka"] = time.perf_counter() - t
         say(f"{clip}: dynamic mapping (Nakaoka baseline): {nak.summary()}")
 

@@ -183,6 +183,50 @@ def test_arm_swing_pendulum_error_and_feedback(talos):
     assert fb.zmp_in_support_fraction >= 0.99
 
 
+def _stance_with_leg_out(robot, T=200):
+    """Right single support, the left leg raised sideways and straight (at its knee limit), the
+    desired ZMP on the right sole centre: the CoM must move over the right foot."""
+    from retarget_ros.footprint import Footprint
+    from retarget_ros.robot_motion import RobotMotion
+    from retarget_ros.zmp_trajectory import ZmpTrajectory
+
+    q = robot.q_initial()
+    ids = robot.leg_joint_ids["left"]
+    q[7 + ids] = 0.0
+    q[7 + ids[1]] = 0.4  # G1 left hip roll: outward
+    pl, Rl = robot.sole_pose(q, "left")
+    pr, Rr = robot.sole_pose(q, "right")
+    quat = lambda R: Rotation.from_matrix(R).as_quat()
+    zmp = np.tile(pr[:2], (T, 1))
+    return RobotMotion(
+        robot=robot.name, rate_hz=RATE, joint_names=list(robot.joint_names), q_joints=np.tile(q[7:], (T, 1)),
+        pelvis_position=np.tile(q[:3], (T, 1)), pelvis_quat=np.tile(q[3:7], (T, 1)),
+        left_foot_position=np.tile(pl, (T, 1)), left_foot_quat=np.tile(quat(Rl), (T, 1)),
+        right_foot_position=np.tile(pr, (T, 1)), right_foot_quat=np.tile(quat(Rr), (T, 1)),
+        support=np.full(T, RIGHT, np.int8), zmp_desired=ZmpTrajectory(zmp, RATE, "projection"),
+        footprints=[Footprint("right", 0, T - 1, pr, float(np.arctan2(Rr[1, 0], Rr[0, 0])))],
+        actor_pelvis_scaled=np.tile(q[:3], (T, 1)), clip="synthetic-leg-out")
+
+
+def test_swing_leg_rides_with_the_pelvis(g1):
+    """A straight swing leg must not hold the pelvis back (swing_rides_pelvis): with it the CoM
+    reaches the stance foot and the planned ZMP is inside; held at its sole target it cannot."""
+    motion = _stance_with_leg_out(g1)
+    ride = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, swing_rides_pelvis=True))
+    held = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, swing_rides_pelvis=False))
+    print("ride:", ride.summary(), "| held:", held.summary())
+    T = motion.frame_count
+    assert ride.com_unreached_frames == 0 and ride.zmp_in_support_fraction >= 0.99
+    assert held.com_unreached_frames > T // 2 and held.zmp_in_support_fraction < 0.5
+    left = g1.leg_joint_ids["left"]
+    assert np.allclose(ride.motion.q_joints[:, left], motion.q_joints[:, left])  # the swing leg kept its angles
+    shift = ride.motion.pelvis_position[:, :2] - motion.pelvis_position[:, :2]
+    assert np.allclose(ride.motion.left_foot_position[:, :2] - motion.left_foot_position[:, :2], shift, atol=1e-4)
+    qf = ride.motion.q_full_all()
+    p_stance = np.array([g1.sole_pose(qf[t], "right")[0] for t in range(0, T, 20)])
+    assert np.max(np.abs(p_stance - motion.right_foot_position[0])) < 1e-3  # the stance sole stays put
+
+
 def test_non_convergence_is_a_status(g1):
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
     res = map_dynamic(motion, g1, DynamicOptions(max_iterations=1))
