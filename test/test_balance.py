@@ -246,3 +246,43 @@ def test_moving_start_enters_the_clip_with_its_velocity(g1):
     assert moving.series["t"][0] == 0.0 and held.series["t"][0] == pytest.approx(-0.5)
     still = perform(base, g1, control_rate_hz=200.0, settle_after_s=0.0)  # at rest: the usual settle
     assert still.series["t"][0] == pytest.approx(-0.5)
+
+
+# ---------------------------------------------------------------- closed loop on the default dance clip
+
+DEFAULT_CLIP = __import__("pathlib").Path(__file__).resolve().parents[1] / "bags" / "cmu_05_02_modern_dance_5s"
+
+
+@pytest.fixture(scope="module")
+def dance_plans():
+    """The stable motion of the default demo clip (first 5 s of the CMU modern dance) per robot."""
+    from retarget_ros.pipeline import PipelineOptions, convert_clip
+
+    opts = PipelineOptions(compare_nakaoka=False, perform=False)
+    return {name: convert_clip(DEFAULT_CLIP, name, opts).dynamic.motion for name in ("g1", "talos")}
+
+
+def test_controllers_earn_their_place_on_the_dance(dance_plans):
+    """G1: trunk pushes during the dance (20 N lateral, 30 N forward, 0.2 s at 2 s) topple the
+    open-loop robot, not the controlled one; a 10 % trunk mass error is performed too."""
+    motion = dance_plans["g1"]
+    pushes = {"lateral": [0.0, 20.0, 0.0], "forward": [30.0, 0.0, 0.0]}
+    for name, force in pushes.items():
+        dist = {"push_force": force, "push_duration": 0.2, "push_time": 2.0}
+        on = perform(motion, "g1", None, ALL_ON, 200.0, disturbances=dist)
+        off = perform(motion, "g1", None, ALL_OFF, 200.0, disturbances=dist)
+        print(f"dance, {name} push: on {on.summary()} | off {off.summary()}")
+        assert not on.fell and on.zmp_inside_fraction > 0.85
+        assert off.fell
+    heavy = perform(motion, "g1", None, ALL_ON, 200.0, disturbances={"mass_factor": 1.1})
+    print(f"dance, trunk mass x1.1: {heavy.summary()}")
+    assert not heavy.fell and heavy.zmp_inside_fraction > 0.97
+
+
+def test_talos_performs_the_dance_only_with_the_controllers(dance_plans):
+    motion = dance_plans["talos"]
+    on = perform(motion, "talos", None, ALL_ON, 200.0)
+    off = perform(motion, "talos", None, ALL_OFF, 200.0)
+    print(f"Talos dance: on {on.summary()} | off {off.summary()}")
+    assert not on.fell and on.zmp_inside_fraction > 0.95
+    assert off.fell

@@ -19,8 +19,9 @@
         zmp_filter_tau: 0.1     # s, first-order low-pass on the desired and the measured ZMP
         max_offset: 0.05        # m
         max_speed: 0.3          # m/s
-        edge_margin: 0.005      # m: measured ZMP this close to the support edge = tipping ->
-        edge_action: freeze     #    hold the offset (freeze) or drop only the ZMP term (zmp_off)
+        edge_margin: 0.0        # m: measured ZMP this close to the support edge = tipping ->
+        edge_action: freeze     #    hold the offset (freeze) or drop only the ZMP term (zmp_off);
+                                #    0 = never (the hold froze the controller while a pushed G1 tipped over)
       # Eq. 14: phi_ref = phi_d + kP (phi_d - phi) + kI * integral(phi_d - phi)
       orientation:
         kP: [0.3, 0.3]

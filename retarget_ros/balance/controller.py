@@ -46,7 +46,7 @@ CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")
 
 DEFAULT_GAINS: dict = {
     "pelvis_zmp": {"kp": [2.0, 2.0], "kq": [4.0, 4.0], "zmp_sign": 1.0, "zmp_filter_tau": 0.1,
-                   "max_offset": 0.05, "max_speed": 0.3, "edge_margin": 0.005,
+                   "max_offset": 0.05, "max_speed": 0.3, "edge_margin": 0.0,
                    "edge_action": "freeze"},
     "orientation": {"kP": [0.3, 0.3], "kI": [2.0, 2.0], "max_integral": 0.1, "max_correction": 0.15},
     "foot_impedance": {"mass": 10.0, "damping": 1500.0, "stiffness": 30000.0, "max_offset": 0.02,
@@ -130,7 +130,7 @@ class BalanceController:
         self.pelvis_source = str(g["pelvis_source"])
         self.contact_threshold = max(float(g["contact_threshold_N"]), 0.02 * self.weight)
         self.landing_window = float(g["foot_impedance"].get("landing_window_s", 0.3))
-        self.edge_margin = float(g["pelvis_zmp"].get("edge_margin", 0.005))
+        self.edge_margin = float(g["pelvis_zmp"].get("edge_margin", 0.0))
         self.edge_action = str(g["pelvis_zmp"].get("edge_action", "freeze"))  # freeze | zmp_off
         self.reset()
 

@@ -40,8 +40,13 @@ Measured in MuJoCo (G1, Talos; test_balance, default sim gains, see the numbers 
   dynamic sway and after pushes it is worse than open loop.
 
 Near the support edge the measured ZMP saturates (tipping, rocking from foot to foot) and the
-linear model fails: the BalanceController holds the offset there (``edge_margin``,
-``edge_action``). The offset is limited to ``max_offset`` and its rate to ``max_speed``.
+linear model fails; the BalanceController can hold the offset there (``edge_margin`` > 0,
+``edge_action``). Off by default (``edge_margin`` 0, was 5 mm): on the CMU dance the hold froze
+the controller for the 2 s a pushed robot took to tip over (measured ZMP at the edge the whole
+time). With it off (G1, first 5 s of the modern dance, 20 N x 0.2 s lateral / 30 N forward
+trunk pushes at 2 s): both survived, both fell with the hold and open loop; Talos, same clip,
+undisturbed: measured ZMP inside 94.8 -> 97.9 %, RMS 101 -> 61 mm (open loop falls at 2.1 s).
+The offset is limited to ``max_offset`` and its rate to ``max_speed``.
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ import numpy as np
 
 class PelvisZmpController:
     def __init__(self, kp=(2.0, 2.0), kq=(4.0, 4.0), zmp_sign: float = 1.0, zmp_filter_tau: float = 0.1,
-                 max_offset: float = 0.05, max_speed: float = 0.3, edge_margin: float = 0.005,
+                 max_offset: float = 0.05, max_speed: float = 0.3, edge_margin: float = 0.0,
                  edge_action: str = "freeze"):
         self.kp = np.broadcast_to(np.asarray(kp, float), (2,)).copy()
         self.kq = np.broadcast_to(np.asarray(kq, float), (2,)).copy()
