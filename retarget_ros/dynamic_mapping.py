@@ -78,7 +78,7 @@ from scipy.spatial.transform import Rotation
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
-from .multibody_zmp import finite_difference_velocities, zmp_from_wrench
+from .multibody_zmp import centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import RobotMotion
 from .support_polygon import fraction_inside, signed_margin
 from .zmp_trajectory import ZmpTrajectory
@@ -299,24 +299,15 @@ class _Kinematics:
         """CoM, centroidal momentum rate (linear, angular); with ``feet`` also the sole poses
         (into foot_pos / foot_R) from the same forward kinematics."""
         v, a = finite_difference_velocities(q_all, rate_hz)
-        T = q_all.shape[0]
-        com = np.empty((T, 3))
-        dl = np.empty((T, 3))
-        dk = np.empty((T, 3))
-        model, data = self.model, self.data
-        f = pin.computeCentroidalMomentumTimeVariation
-        for t in range(T):
-            f(model, data, q_all[t], v[t], a[t])
-            com[t] = data.com[0]
-            dh = data.dhg
-            dl[t] = dh.linear
-            dk[t] = dh.angular
-            if feet:
-                for k, fid in enumerate(self.fids):
-                    M = pin.updateFramePlacement(model, data, fid)
-                    self.foot_pos[k, t] = M.translation
-                    self.foot_R[k, t] = M.rotation
-        return com, dl, dk
+        model = self.model
+
+        def read_feet(t, data):
+            for k, fid in enumerate(self.fids):
+                M = pin.updateFramePlacement(model, data, fid)
+                self.foot_pos[k, t] = M.translation
+                self.foot_R[k, t] = M.rotation
+
+        return centroidal_dynamics(model, q_all, v, a, self.data, read_feet if feet else None)
 
 
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:

@@ -81,8 +81,10 @@ def finite_difference_velocities(q_all: np.ndarray, rate_hz: float) -> tuple[np.
     return v, a
 
 
-def centroidal_dynamics(robot, q_all: np.ndarray, v: np.ndarray, a: np.ndarray, data=None):
-    """Per frame: CoM (T,3), h_dot linear (T,3) and angular about the CoM (T,3), world axes."""
+def centroidal_dynamics(robot, q_all: np.ndarray, v: np.ndarray, a: np.ndarray, data=None, on_frame=None):
+    """Per frame: CoM (T,3), h_dot linear (T,3) and angular about the CoM (T,3), world axes.
+    ``on_frame(t, data)``, if given, is called after each frame's evaluation (e.g. to read frame
+    placements from the same forward kinematics)."""
     model = pin_model(robot)
     data = model.createData() if data is None else data
     T = q_all.shape[0]
@@ -96,6 +98,8 @@ def centroidal_dynamics(robot, q_all: np.ndarray, v: np.ndarray, a: np.ndarray, 
         dh = data.dhg
         dl[t] = dh.linear
         dk[t] = dh.angular
+        if on_frame is not None:
+            on_frame(t, data)
     return com, dl, dk
 
 
