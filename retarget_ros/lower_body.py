@@ -272,6 +272,11 @@ class LowerBodyOptions:
     switch_blend_s: float = 0.2  # the support-foot weight of the pelvis mapping is smoothed over ~this time
     max_foot_yaw: float = 0.6  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint (was 1.2: turned-out dance stances put the G1 ankle roll at its limit)
     foot_yaw_margin: float = 0.1  # rad kept from the yaw joint's limits
+    plan_pelvis_height: bool = False  # pelvis z planned inside the band the legs allow (pelvis_height); False: the max_reach_fraction lowering
+    knee_margin: float = 0.25  # rad kept from the knee's straight and flexed limits by the planned height
+    ankle_margin: float = 0.08  # rad kept from the ankle pitch/roll limits (stance feet) by the planned height
+    pelvis_height_tol_m: float = 0.01  # planned height: deviation from Eqs. 3-5 weighted 1/this ...
+    pelvis_height_accel_tol: float = 1.5  # ... its vertical acceleration 1/this (m/s^2)
     pelvis_fix: bool = True  # move the pelvis where a stance foot cannot be reached (counted)
     pelvis_fix_passes: int = 3
     pelvis_fix_weight: float = 0.05  # regularisation of the pelvis offset vs foot errors
@@ -325,6 +330,7 @@ class LowerBodyResult:
     unreachable: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> (T,) bool
     pelvis_lowered_frames: int = 0
     pelvis_lowered_max: float = 0.0  # m
+    pelvis_band_empty_frames: int = 0  # frames where no pelvis height satisfies both legs' bounds
     swing_floor_clipped_frames: int = 0
     foot_yaw_clamped_footprints: int = 0  # footprints whose heading was limited w.r.t. the pelvis
     foot_yaw_clamped_frames: int = 0  # swing frames likewise
@@ -621,44 +627,23 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             foot_pos[f][frames] = pos
             foot_R[f][frames] = Rs
 
-    # ---- reach: lower the pelvis where a leg would be over-stretched
     pelvis_R = np.asarray(human.pelvis_R, float)
-    pel = pelvis_scaled.copy()
-    need = np.zeros(T)
-    for f in FEET:
-        dmax = o.max_reach_fraction * leg_max_reach(robot, f)
-        chain = robot.leg_chain(f)
-        chain.fk(np.zeros(chain.n))
-        hip_local = chain.position("hip")
-        hip = pel + np.einsum("tij,j->ti", pelvis_R, hip_local)
-        v = foot_pos[f] - hip
-        horiz2 = v[:, 0] ** 2 + v[:, 1] ** 2
-        dist = np.sqrt(horiz2 + v[:, 2] ** 2)
-        over = dist > dmax
-        # lower so that |v + dz e_z| = dmax (v_z < 0): dz = -v_z - sqrt(dmax^2 - horiz2)
-        vert_ok = np.sqrt(np.maximum(dmax ** 2 - horiz2, 0.0))
-        need = np.maximum(need, np.where(over, np.maximum(-v[:, 2] - vert_ok, 0.0), 0.0))
-    lowered = int(np.count_nonzero(need > 1e-6))
-    if lowered:
-        w = max(1, round(o.lowering_smooth_s * rate_hz))
-        # running max then moving average: smooth and never less than needed
-        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
-        need_s = gaussian_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), sigma=w / 3.0, mode="nearest")
-        need_s = np.maximum(need_s, need)
-        pel[:, 2] -= need_s
-    if o.pre_smooth_pelvis_hz:
-        pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
-        if lowered:  # the low-pass must not undo the lowering the reach needs
-            pel[:, 2] = np.minimum(pel[:, 2], pelvis_scaled[:, 2] - need)
-        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+    stance = {f: fp_idx[f] >= 0 for f in FEET}
+    if o.plan_pelvis_height:
+        pel, pelvis_R, need, band_empty = _planned_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, foot_R, stance,
+                                                          rate_hz, o)
+    else:
+        pel, pelvis_R, need = _reach_lowered_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, rate_hz, o)
+        band_empty = 0
+    lowered = int(np.count_nonzero(need > 1e-3))
     res = LowerBodyResult(pel, pelvis_R, pelvis_scaled, foot_pos, foot_R, r_fps, k,
-                          pelvis_lowered_frames=lowered, pelvis_lowered_max=float(need.max()) if T else 0.0,
+                          pelvis_lowered_frames=lowered, pelvis_lowered_max=float(max(need.max(), 0.0)) if T else 0.0,
+                          pelvis_band_empty_frames=band_empty,
                           swing_floor_clipped_frames=clipped, foot_yaw_clamped_footprints=n_fp_clamped,
                           foot_yaw_clamped_frames=yaw_clamped, swing_tilt_capped_frames=tilt_capped,
                           squat_limited_frames=squat_limited, squat_limited_max=squat_max,
                           step_clamped_footprints=len(fp_clamped))
     if solve_ik:
-        stance = {f: fp_idx[f] >= 0 for f in FEET}
         for f in FEET:
             q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],
                                               swing_rot_weight=o.swing_rot_weight)
@@ -680,6 +665,63 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
         if o.smooth_pelvis_hz or o.smooth_swing_hz:
             smooth_legs(robot, res, stance, rate_hz, o)
     return res
+
+
+def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,
+                          rate_hz: float, o: LowerBodyOptions):
+    """The session-1 reach rule (``plan_pelvis_height=False``): lower the pelvis by a smoothed
+    running maximum of what the hip->sole distance needs beyond ``max_reach_fraction``.
+    Returns (pelvis (T,3), pelvis_R, lowering (T,))."""
+    T = len(pelvis_scaled)
+    pel = pelvis_scaled.copy()
+    need = np.zeros(T)
+    for f in FEET:
+        dmax = o.max_reach_fraction * leg_max_reach(robot, f)
+        chain = robot.leg_chain(f)
+        chain.fk(np.zeros(chain.n))
+        hip_local = chain.position("hip")
+        hip = pel + np.einsum("tij,j->ti", pelvis_R, hip_local)
+        v = foot_pos[f] - hip
+        horiz2 = v[:, 0] ** 2 + v[:, 1] ** 2
+        dist = np.sqrt(horiz2 + v[:, 2] ** 2)
+        over = dist > dmax
+        # lower so that |v + dz e_z| = dmax (v_z < 0): dz = -v_z - sqrt(dmax^2 - horiz2)
+        vert_ok = np.sqrt(np.maximum(dmax ** 2 - horiz2, 0.0))
+        need = np.maximum(need, np.where(over, np.maximum(-v[:, 2] - vert_ok, 0.0), 0.0))
+    if np.any(need > 1e-6):
+        w = max(1, round(o.lowering_smooth_s * rate_hz))
+        # running max then moving average: smooth and never less than needed
+        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+        need_s = gaussian_filter1d(maximum_filter1d(need, size=2 * w + 1, mode="nearest"), sigma=w / 3.0, mode="nearest")
+        need_s = np.maximum(need_s, need)
+        pel[:, 2] -= need_s
+    if o.pre_smooth_pelvis_hz:
+        pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
+        if np.any(need > 1e-6):  # the low-pass must not undo the lowering the reach needs
+            pel[:, 2] = np.minimum(pel[:, 2], pelvis_scaled[:, 2] - need)
+        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+    return pel, pelvis_R, need
+
+
+def _planned_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,
+                    foot_R: dict, stance: dict, rate_hz: float, o: LowerBodyOptions):
+    """Pelvis xy and orientation low-passed (``pre_smooth_pelvis_hz``), its height planned inside
+    the band the legs allow (pelvis_height). Returns (pelvis, pelvis_R, lowering (T,) = desired -
+    planned height (negative where raised), frames with an empty band)."""
+    from .pelvis_height import height_band, plan_pelvis_height
+
+    pel = pelvis_scaled.copy()
+    if o.pre_smooth_pelvis_hz:
+        pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
+        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+    z0 = robot.pelvis_height_initial
+    band = height_band(robot, pel[:, :2], pelvis_R, foot_pos, foot_R, stance, (0.3 * z0, 1.15 * z0),
+                       knee_margin=o.knee_margin, ankle_margin=o.ankle_margin)
+    z, empty = plan_pelvis_height(pel[:, 2], band, rate_hz, position_tol_m=o.pelvis_height_tol_m,
+                                  accel_tol=o.pelvis_height_accel_tol)
+    need = pel[:, 2] - z
+    pel[:, 2] = z
+    return pel, pelvis_R, need, empty
 
 
 def _lowpass(x: np.ndarray, rate: float, cutoff: float) -> np.ndarray:
