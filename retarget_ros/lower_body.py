@@ -39,6 +39,10 @@ reachable pose instead of wandering); 1-3 iterations per frame when warm-started
 than analytic: it serves both hip orders (G1 pitch-roll-yaw, Talos yaw-roll-pitch) and the G1's
 offset axes. A stance frame still off target is re-solved from the initial pose (escapes a knee
 trapped at its limit); the far-away solution is only taken when clearly better (``CONTINUITY``).
+Over a trajectory all frames are first solved at once (chain_batch, vectorised over frames); only
+the frames that pass leaves off target take the warm-started frame-by-frame path, whose result
+depends on the frame before (see :func:`leg_ik_trajectory`). The pelvis fix's joint solve is
+batched over its frames too.
 
 Deviations from the paper for the real clips (each with its option; None/False/0 turns it off):
 
@@ -77,7 +81,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv  # np.linalg.solve's routine, minus its checks
 
+from .chain_batch import (
+    MAX_STEP,
+    TRIALS,
+    batch_chain,
+    box_ls,
+    exp3,
+    log3,
+    skew,
+    solve_pose,
+)
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
 
@@ -89,6 +104,8 @@ from .robot_model import RobotModel, as_se3, rot_z
 SWING_LOW_TOL = 0.005  # m: a swing sole this far below its target gets the swing_rot_weight re-solve
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
+BRANCH_JUMP = 0.1  # rad: a batched leg solution this far from the previous frame's is re-solved warm-started
+BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 
 
 @dataclass
@@ -99,13 +116,22 @@ class IKInfo:
     reachable: bool
 
 
-def _pose_error(chain, key, p_t, R_t, q):
-    chain.fk(q)
-    p, R = chain.pose(key)
+def _pose_error(bc, fid: int, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    pin.forwardKinematics(bc.model, bc.data, q)
+    M = pin.updateFramePlacement(bc.model, bc.data, fid)
+    if bc.root is not None:
+        M = bc.root * M
     e = np.empty(6)
-    e[:3] = p_t - p
-    e[3:] = pin.log3(R_t @ R.T)
+    e[:3] = p_t - M.translation
+    e[3:] = pin.log3(R_t @ M.rotation.T)
     return e
+
+
+def _frame_jacobian(bc, fid: int, q: np.ndarray) -> np.ndarray:
+    J = pin.computeFrameJacobian(bc.model, bc.data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+    if bc.root is not None:
+        J = np.vstack([bc.root.rotation @ J[:3], bc.root.rotation @ J[3:]])
+    return J
 
 
 def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -113,35 +139,39 @@ def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndar
     """Levenberg-Marquardt for the full 6D pose of one frame of a chain (root-frame target),
     projected on the joint limits. A step that does not lower the weighted error is rejected and
     the damping raised, so unreachable targets end at the nearest reachable pose near the start
-    instead of wandering to far-away configurations."""
-    q = np.clip(np.asarray(q, float).copy(), lo, hi)
-    n = chain.n
-    eye = np.eye(n)
+    instead of wandering to far-away configurations. (chain_batch.solve_pose: the same for many
+    frames at once.) Written for speed, straight on pinocchio: it is the sequential path's kernel."""
+    bc = batch_chain(chain)
+    fid = bc.frame_ids[key]
+    q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
+    damp = damping * np.eye(chain.n)
+    eye = np.eye(chain.n)
     rw = ROT_WEIGHT if rot_weight is None else float(rot_weight)
     w = np.array([1.0, 1.0, 1.0, rw, rw, rw])
-    e = _pose_error(chain, key, p_t, R_t, q)
-    cost = float(np.dot(w * e, w * e))
+    e = _pose_error(bc, fid, p_t, R_t, q)
+    we = w * e
+    cost = float(we @ we)
     lam = 1e-4
     it = 0
     for it in range(max_iter):
-        ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
-        if ep < tol_pos and er < tol_rot:
+        if e[:3] @ e[:3] < tol_pos * tol_pos and e[3:] @ e[3:] < tol_rot * tol_rot:
             break
-        J = chain.jacobian(key) * w[:, None]
-        JtJ = J.T @ J
-        g = J.T @ (w * e)
+        J = _frame_jacobian(bc, fid, q) * w[:, None]
+        JtJ = J.T @ J + damp
+        g = J.T @ we
         accepted = False
-        for _ in range(4):
-            dq = np.linalg.solve(JtJ + (lam + damping) * eye, g)
-            step = np.max(np.abs(dq))
-            if step > 0.3:
-                dq *= 0.3 / step
-            q_new = np.clip(q + dq, lo, hi)
-            e_new = _pose_error(chain, key, p_t, R_t, q_new)
-            c_new = float(np.dot(w * e_new, w * e_new))
+        for _ in range(TRIALS):
+            dq = dgesv(JtJ + lam * eye, g)[2]
+            step = np.abs(dq).max()
+            if step > MAX_STEP:
+                dq *= MAX_STEP / step
+            q_new = np.minimum(np.maximum(q + dq, lo), hi)
+            e_new = _pose_error(bc, fid, p_t, R_t, q_new)
+            we_new = w * e_new
+            c_new = float(we_new @ we_new)
             if c_new < cost:
                 improved = cost - c_new
-                q, e, cost = q_new, e_new, c_new
+                q, e, we, cost = q_new, e_new, we_new, c_new
                 lam = max(lam / 3.0, 1e-7)
                 accepted = True
                 break
@@ -180,10 +210,21 @@ def leg_ik(robot: RobotModel, pelvis_pose, foot_pose, foot: str, q_seed=None, *,
     return q
 
 
+def _max_abs(a: np.ndarray) -> np.ndarray:
+    return np.max(np.abs(a), axis=-1)
+
+
+def _sole_targets(pelvis_pos, pelvis_R, foot_pos, foot_R) -> tuple[np.ndarray, np.ndarray]:
+    """Sole targets in the pelvis frame, (T,3) and (T,3,3)."""
+    RpT = np.swapaxes(np.asarray(pelvis_R, float), 1, 2)
+    return np.einsum("tij,tj->ti", RpT, np.asarray(foot_pos, float) - pelvis_pos), RpT @ foot_R
+
+
 def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.ndarray, foot_pos: np.ndarray,
                       foot_R: np.ndarray, foot: str, q_seed=None, *, tol_pos: float = 1e-4, tol_rot: float = 1e-3,
                       max_iter: int = 30, warm_iter: int = 8, restart_pos: float = 0.005,
-                      restart_mask: np.ndarray | None = None, swing_rot_weight: float | None = None):
+                      restart_mask: np.ndarray | None = None, swing_rot_weight: float | None = None,
+                      q_init: np.ndarray | None = None, batched: bool = True):
     """Leg IK over a trajectory (T frames), warm-started frame to frame.
 
     Returns ``(q (T,6), position_error (T,), rotation_error (T,), reachable (T,) bool)``. A frame
@@ -194,19 +235,61 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
     a frame outside ``restart_mask`` (swing) whose sole ends more than SWING_LOW_TOL below its
     target (unreachable) is re-solved with this orientation weight, kept if the sole sinks less
     (an unreachable swing foot gives up its orientation before its height above the floor).
+
+    ``batched`` (default): first all frames at once (chain_batch.solve_pose, BATCH_ITER
+    iterations), each from its row of ``q_init`` (T, 6) (e.g. a previous pass's solution; default
+    the initial pose, frame 0 from ``q_seed``). A reachable target's solution does not depend on
+    the seed, so a frame that pass puts on target keeps it, unless its angles jump by more than
+    BRANCH_JUMP from the frame before (another IK branch). Only the other frames take the
+    sequential path above, warm-started from the frame before: where the target is out of reach
+    the result depends on the warm start (the nearest reachable pose near it), which no batch can
+    give. ``batched=False``: every frame sequentially (the reference the benches compare with).
     """
     chain = robot.leg_chain(foot)
     Tn = len(pelvis_pos)
+    q_home = robot.q_joints_initial()[chain.idx]
+    q_seed = q_home if q_seed is None else np.asarray(q_seed, float)
+    targets = _sole_targets(pelvis_pos, pelvis_R, foot_pos, foot_R)
+    first = restart = None
+    if batched and Tn:
+        lo, hi = chain.q_lower, chain.q_upper
+        bc = batch_chain(chain)
+        seeds = np.tile(q_home, (Tn, 1)) if q_init is None else np.array(q_init, float)
+        if q_init is None:
+            seeds[0] = q_seed
+        q, ep, er, _ = solve_pose(bc, "sole", *targets, seeds, lo, hi, tol_pos, tol_rot, min(BATCH_ITER, max_iter), 1e-8,
+                                  ROT_WEIGHT)
+        on_target = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
+        first = (q, ep, er, on_target)
+        # the restarts from the initial pose the sequential path may need, solved together
+        may = np.flatnonzero(~on_target if restart_mask is None else ~on_target & restart_mask)
+        q2, ep2, er2, _ = solve_pose(bc, "sole", targets[0][may], targets[1][may], np.tile(q_home, (len(may), 1)),
+                                     lo, hi, tol_pos, tol_rot, max_iter, 1e-8, ROT_WEIGHT)
+        restart = {t: (q2[i], ep2[i], er2[i]) for i, t in enumerate(may)}
+    out, ep, er = _leg_ik_sequential(chain, q_home, q_seed, targets, pelvis_R, tol_pos=tol_pos, tol_rot=tol_rot,
+                                     max_iter=max_iter, warm_iter=warm_iter, restart_pos=restart_pos,
+                                     restart_mask=restart_mask, swing_rot_weight=swing_rot_weight, first=first,
+                                     restart=restart)
+    reachable = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
+    return out, ep, er, reachable
+
+
+def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot, max_iter, warm_iter, restart_pos,
+                       restart_mask, swing_rot_weight, first=None, restart=None):
+    """leg_ik_trajectory's frame-after-frame path, each frame warm-started from the one before.
+    ``first``: a batched pass's (q, ep, er, on_target), kept where on target and on the branch
+    of the frame before; ``restart``: frame -> (q, ep, er) from the initial pose, solved already."""
+    Tn = len(pelvis_R)
     out = np.empty((Tn, chain.n))
     ep = np.empty(Tn)
     er = np.empty(Tn)
-    q = robot.q_joints_initial()[chain.idx] if q_seed is None else np.asarray(q_seed, float)
     lo, hi = chain.q_lower, chain.q_upper
-    q_home = robot.q_joints_initial()[chain.idx]
     for t in range(Tn):
+        if first is not None and first[3][t] and _max_abs(first[0][t] - q) <= BRANCH_JUMP:
+            q, out[t], ep[t], er[t] = first[0][t], first[0][t], first[1][t], first[2][t]
+            continue
         Rp = pelvis_R[t]
-        p_t = Rp.T @ (foot_pos[t] - pelvis_pos[t])
-        R_t = Rp.T @ foot_R[t]
+        p_t, R_t = targets[0][t], targets[1][t]
         q_prev = q
         n_it = max_iter if t == 0 else warm_iter
         q, ep[t], er[t], it = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, n_it, 1e-8)
@@ -226,7 +309,11 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
                     if sink4 < sink - 1e-3:
                         q, ep[t], er[t] = q4, ep4, er4
             if ep[t] > restart_pos and (restart_mask is None or restart_mask[t]):  # trapped (e.g. knee at a limit): restart
-                q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
+                if restart is not None and t in restart:
+                    q2, ep2, er2 = restart[t]
+                else:
+                    q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter,
+                                                     1e-8)
                 # a far-away solution must be clearly better: CONTINUITY m per rad of joint jump
                 jump = float(np.max(np.abs(q2 - q_prev))) - float(np.max(np.abs(q - q_prev)))
                 if ep2 + ROT_WEIGHT * er2 + CONTINUITY * jump < ep[t] + ROT_WEIGHT * er[t]:
@@ -235,9 +322,13 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
                 _, ep3, er3, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_prev, lo, hi, tol_pos, tol_rot, 0, 1e-8)
                 if ep3 + ROT_WEIGHT * er3 < ep[t] + ROT_WEIGHT * er[t]:
                     q, ep[t], er[t] = q_prev.copy(), ep3, er3
+            if first is not None and first[3][t] and (ep[t] > 10 * tol_pos or er[t] > 10 * tol_rot):
+                # the warm start missed a target the batched pass met (on another branch): a
+                # reachable target is not given up for continuity (a swing frame is never
+                # restarted, so it would stay trapped for the whole swing)
+                q, ep[t], er[t] = first[0][t], first[1][t], first[2][t]
         out[t] = q
-    reachable = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
-    return out, ep, er, reachable
+    return out, ep, er
 
 
 def leg_max_reach(robot: RobotModel, foot: str) -> float:
@@ -839,66 +930,63 @@ def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: fl
     return bad
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray, targets: dict, q0: dict,
                         weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf):
-    """Pelvis offset (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
+    """Pelvis offsets (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
     box-bounded Gauss-Newton: feet on their targets (weighted: stance 1, swing small), the offsets
-    regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad)."""
-    from .upper_body_ik import _box_ls
+    regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad). For M frames at once, each on its
+    own: ``p_pel`` (M,3), ``R_pel`` (M,3,3), ``targets`` foot -> ((M,3), (M,3,3)), ``q0`` foot ->
+    (M,6), ``weights`` foot -> (M,); a frame stops once its step is below 1e-6.
+    Returns ``(x (M,6), q foot -> (M,6))``."""
     chains = {f: robot.leg_chain(f) for f in FEET}
+    batch = {f: batch_chain(chains[f]) for f in FEET}
+    M = len(p_pel)
     n = 6 + sum(c.n for c in chains.values())
-    x = np.zeros(6)
-    q = {f: np.asarray(q0[f], float).copy() for f in FEET}
+    cur = np.concatenate([np.zeros((M, 6))] + [np.asarray(q0[f], float) for f in FEET], axis=1)
     sl = {"left": slice(6, 6 + chains["left"].n), "right": slice(6 + chains["left"].n, n)}
     lo = np.concatenate([np.full(6, -np.inf)] + [chains[f].q_lower for f in FEET])
     hi = np.concatenate([np.full(6, np.inf)] + [chains[f].q_upper for f in FEET])
     hi[2] = max_up  # how far the pelvis may be raised
+    reg = np.zeros((6, n))  # the offsets' regularisation rows
+    reg[:3, :3] = w_pelvis * np.eye(3)
+    reg[3:, 3:6] = w_rot * np.eye(3)
+    active = np.arange(M)
     for _ in range(iters):
-        R = pin.exp3(x[3:]) @ R_pel
-        RT = R.T
-        p0 = p_pel + x[:3]
-        rows, res_ = [], []
-        for f in FEET:
-            ch = chains[f]
-            ch.fk(q[f])
-            p, Rq = ch.pose("sole")
-            v = targets[f][0] - p0
-            pt = RT @ v
-            Rt = RT @ targets[f][1]
-            J = ch.jacobian("sole")
-            A = np.zeros((6, n))
-            A[:3, :3] = RT
-            A[:3, 3:6] = -RT @ _skew(v)
-            A[3:, 3:6] = RT
-            A[:, sl[f]] = J
-            A[3:] *= ROT_WEIGHT
-            e = np.concatenate([pt - p, ROT_WEIGHT * pin.log3(Rt @ Rq.T)])
-            rows.append(weights[f] * A)
-            res_.append(weights[f] * e)
-        A = np.zeros((6, n))
-        A[:3, :3] = w_pelvis * np.eye(3)
-        A[3:, 3:6] = w_rot * np.eye(3)
-        rows.append(A)
-        res_.append(np.concatenate([-w_pelvis * x[:3], -w_rot * x[3:]]))
-        A = np.vstack(rows)
-        e = np.concatenate(res_)
-        H = A.T @ A + 1e-6 * np.eye(n)
-        cur = np.concatenate([x] + [q[f] for f in FEET])
-        dx = _box_ls(H, A.T @ e, lo - cur, hi - cur)
-        step = np.max(np.abs(dx[3:6]))
-        if step > 0.3:
-            dx *= 0.3 / step
-        cur = cur + dx
-        x = cur[:6].copy()
-        for f in FEET:
-            q[f] = cur[sl[f]]
-        if np.max(np.abs(dx)) < 1e-6:
+        if not len(active):
             break
-    return x, q
+        x = cur[active, :6]
+        R = exp3(x[:, 3:]) @ R_pel[active]
+        RT = np.swapaxes(R, 1, 2)
+        p0 = p_pel[active] + x[:, :3]
+        H = np.broadcast_to(reg.T @ reg + 1e-6 * np.eye(n), (len(active), n, n)).copy()
+        rhs = np.zeros((len(active), n))
+        rhs[:, :3] = -w_pelvis ** 2 * x[:, :3]
+        rhs[:, 3:6] = -w_rot ** 2 * x[:, 3:]
+        for f in FEET:
+            frames = batch[f].joint_frames(cur[active, sl[f]])
+            p, Rq = batch[f].frame_pose("sole", frames[0], frames[1])
+            J = batch[f].frame_jacobian("sole", frames, p)
+            v = targets[f][0][active] - p0
+            pt = np.einsum("tij,tj->ti", RT, v)
+            Rt = RT @ targets[f][1][active]
+            A = np.zeros((len(active), 6, n))
+            A[:, :3, :3] = RT
+            A[:, :3, 3:6] = -RT @ skew(v)
+            A[:, 3:, 3:6] = RT
+            A[:, :, sl[f]] = J
+            A[:, 3:] *= ROT_WEIGHT
+            e = np.concatenate([pt - p, ROT_WEIGHT * log3(Rt @ np.swapaxes(Rq, 1, 2))], axis=1)
+            wf = np.asarray(weights[f], float)[active]
+            At = np.swapaxes(A, 1, 2)
+            H += (wf ** 2)[:, None, None] * (At @ A)
+            rhs += (wf ** 2)[:, None] * np.einsum("tij,tj->ti", At, e)
+        c = cur[active]
+        dx = box_ls(H, rhs, lo - c, hi - c)
+        step = _max_abs(dx[:, 3:6])
+        dx *= np.where(step > 0.3, 0.3 / np.maximum(step, 1e-300), 1.0)[:, None]
+        cur[active] = c + dx
+        active = active[_max_abs(dx) >= 1e-6]
+    return cur[:, :6], {f: cur[:, sl[f]] for f in FEET}
 
 
 def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: LowerBodyOptions) -> bool:
@@ -910,20 +998,18 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
     if not bad.any():
         return False
     delta = np.full((T, 6), np.nan)
-    for t in np.flatnonzero(bad):
-        w = {f: (1.0 if stance[f][t] else o.swing_weight_in_fix) for f in FEET}
-        d, _ = _joint_pelvis_solve(robot, res.pelvis_pos[t], res.pelvis_R[t],
-                                   {f: (res.foot_pos[f][t], res.foot_R[f][t]) for f in FEET},
-                                   {f: res.leg_q[f][t] for f in FEET}, w, o.pelvis_fix_weight,
-                                   o.pelvis_fix_rot_weight if o.pelvis_fix_rotation else 1e6,
-                                   max_up=np.inf if o.pelvis_fix_max_up_m is None else o.pelvis_fix_max_up_m)
-        d = d * o.pelvis_fix_overshoot
-        nd, nr = np.linalg.norm(d[:3]), np.linalg.norm(d[3:])
-        if nd > o.pelvis_fix_max_m:
-            d[:3] *= o.pelvis_fix_max_m / nd
-        if nr > o.pelvis_fix_max_rad:
-            d[3:] *= o.pelvis_fix_max_rad / nr
-        delta[t] = d
+    ts = np.flatnonzero(bad)
+    w = {f: np.where(stance[f][ts], 1.0, o.swing_weight_in_fix) for f in FEET}
+    d, _ = _joint_pelvis_solve(robot, res.pelvis_pos[ts], res.pelvis_R[ts],
+                               {f: (res.foot_pos[f][ts], res.foot_R[f][ts]) for f in FEET},
+                               {f: res.leg_q[f][ts] for f in FEET}, w, o.pelvis_fix_weight,
+                               o.pelvis_fix_rot_weight if o.pelvis_fix_rotation else 1e6,
+                               max_up=np.inf if o.pelvis_fix_max_up_m is None else o.pelvis_fix_max_up_m)
+    d = d * o.pelvis_fix_overshoot
+    for cs, cap in ((slice(0, 3), o.pelvis_fix_max_m), (slice(3, 6), o.pelvis_fix_max_rad)):
+        nrm = np.linalg.norm(d[:, cs], axis=1)
+        d[:, cs] *= np.where(nrm > cap, cap / np.maximum(nrm, 1e-300), 1.0)[:, None]
+    delta[ts] = d
     pad = max(1, round(o.pelvis_fix_pad_s * rate_hz))
     from .support_phases import runs
     window = np.zeros(T, bool)
@@ -963,7 +1049,8 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
         for f in FEET:
             seed = res.leg_q[f][a - 1] if a > 0 else None
             new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
-                                       restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight)
+                                       restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight,
+                                       q_init=res.leg_q[f][sl])
 
         def worst(errs, sl=sl):
             return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())

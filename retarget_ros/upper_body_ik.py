@@ -32,7 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from scipy.interpolate import CubicSpline
+from scipy.linalg.lapack import dgesv
 
+from .chain_batch import batch_chain
 from .robot_model import RobotModel
 
 
@@ -79,7 +81,7 @@ class UpperBodyResult:
 
 def _box_ls(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """min 1/2 x'Hx - g'x  s.t. lo <= x <= hi  (small dense; fix violated bounds, re-solve)."""
-    x = np.linalg.solve(H, g)
+    x = dgesv(H, g)[2]  # np.linalg.solve's LAPACK routine, without its per-call checks
     viol = (x < lo) | (x > hi)
     if not viol.any():
         return x
@@ -90,7 +92,8 @@ def _box_ls(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
         f = ~fixed
         if not f.any():
             break
-        x[f] = np.linalg.solve(H[f][:, f], g[f] - H[f][:, fixed] @ x[fixed])
+        Hf = H[f]
+        x[f] = dgesv(Hf[:, f], g[f] - Hf[:, fixed] @ x[fixed])[2]
         viol = ((x < lo) | (x > hi)) & f
         if not viol.any():
             break
@@ -98,37 +101,48 @@ def _box_ls(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
 
 
 def _orientation_solve(chain, key, R_t, q, lo, hi, iters, damping):
-    n = chain.n
+    # straight on pinocchio in the chain's universe frame, as _arm_solve
+    bc = batch_chain(chain)
+    model, data, fid = bc.model, bc.data, bc.frame_ids[key]
+    if bc.root is not None:
+        R_t = bc.root.rotation.T @ R_t
+    reg = damping * np.eye(chain.n)
     for _ in range(iters):
-        chain.fk(q)
-        _, R = chain.pose(key)
-        e = pin.log3(R_t @ R.T)
+        pin.computeJointJacobians(model, data, q)
+        e = pin.log3(R_t @ pin.updateFramePlacement(model, data, fid).rotation.T)
         if np.dot(e, e) < 1e-10:
             break
-        J = chain.jacobian(key)[3:]
-        H = J.T @ J + damping * np.eye(n)
-        q = q + _box_ls(H, J.T @ e, lo - q, hi - q)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[3:]
+        q = q + _box_ls(J.T @ J + reg, J.T @ e, lo - q, hi - q)
     return q
 
 
 def _arm_solve(chain, w_t, e_t, R_t, q, lo, hi, iters, o: UpperBodyOptions, smoothing: float):
+    # straight on pinocchio (a private Data, the chain's universe frame): the targets move to that
+    # frame once, which leaves every residual, H and g as they are in the chain's root frame
+    bc = batch_chain(chain)
+    model, data = bc.model, bc.data
+    fw, fe, fh = bc.frame_ids["wrist"], bc.frame_ids["elbow"], bc.frame_ids["hand"]
+    if bc.root is not None:
+        w_t, e_t = bc.root.actInv(w_t), bc.root.actInv(e_t)
+        R_t = None if R_t is None else bc.root.rotation.T @ R_t
     n = chain.n
     reg = (o.damping + smoothing) * np.eye(n)
     q_prev = q.copy()  # proximal term: stay near the previous knot (smooth, no chattering)
     ww, we, wr = o.w_wrist ** 2, o.w_elbow ** 2, o.w_hand_rot ** 2
+    hand = R_t is not None and wr > 0
     for _ in range(iters):
-        chain.fk(q)
-        ew = w_t - chain.position("wrist")
-        ee = e_t - chain.position("elbow")
-        Jw = chain.jacobian("wrist")[:3]
-        Je = chain.jacobian("elbow")[:3]
+        pin.computeJointJacobians(model, data, q)
+        ew = w_t - pin.updateFramePlacement(model, data, fw).translation
+        ee = e_t - pin.updateFramePlacement(model, data, fe).translation
+        Jw = pin.getFrameJacobian(model, data, fw, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Je = pin.getFrameJacobian(model, data, fe, pin.LOCAL_WORLD_ALIGNED)[:3]
         H = ww * (Jw.T @ Jw) + we * (Je.T @ Je) + reg
         g = ww * (Jw.T @ ew) + we * (Je.T @ ee) - smoothing * (q - q_prev)
         cost = ww * (ew @ ew) + we * (ee @ ee)
-        if R_t is not None and wr > 0:
-            _, Rh = chain.pose("hand")
-            er = pin.log3(R_t @ Rh.T)
-            Jr = chain.jacobian("hand")[3:]
+        if hand:
+            er = pin.log3(R_t @ pin.updateFramePlacement(model, data, fh).rotation.T)
+            Jr = pin.getFrameJacobian(model, data, fh, pin.LOCAL_WORLD_ALIGNED)[3:]
             H += wr * (Jr.T @ Jr)
             g += wr * (Jr.T @ er)
             cost += wr * (er @ er)
@@ -265,10 +279,6 @@ def map_upper_body(human: HumanUpperBody, robot: RobotModel, rate_hz: float,
     res.spline_velocity_clamped = vclamped
     # wrist error after the spline (torso frame)
     for side in robot.arm_joint_names:
-        ch = robot.arm_chain(side)
-        err = np.empty(T)
-        for t in range(T):
-            ch.fk(res.q[side][t])
-            err[t] = np.linalg.norm(ch.position("wrist") - res.wrist_target[side][t])
-        res.wrist_error[side] = err
+        wrist, _ = batch_chain(robot.arm_chain(side)).pose(res.q[side], "wrist")
+        res.wrist_error[side] = np.linalg.norm(wrist - res.wrist_target[side], axis=1)
     return res

@@ -124,6 +124,141 @@ def test_unreachable_swing_sole_gives_up_orientation_before_height():
     assert np.allclose(q_st, q_pl)
 
 
+# ------------------------------------------------------------------ batched chain kinematics and IK
+
+def _leg_samples(robot, foot, T, spread, seed=0):
+    """T random leg configurations around the initial pose (``spread`` rad), inside the limits."""
+    ch = robot.leg_chain(foot)
+    rng = np.random.default_rng(seed)
+    q = robot.q_joints_initial()[ch.idx] + rng.normal(0.0, spread, (T, ch.n))
+    return ch, np.clip(q, ch.q_lower + 0.02, ch.q_upper - 0.02)
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_batch_chain_matches_kinematic_chain(name):
+    from retarget_ros.chain_batch import batch_chain
+
+    robot = RobotModel.load(name)
+    rng = np.random.default_rng(1)
+    chains = [robot.leg_chain(f) for f in ("left", "right")] + [robot.arm_chain(s) for s in robot.arm_joint_names]
+    for ch in chains:
+        bc = batch_chain(ch)
+        q = rng.uniform(ch.q_lower, ch.q_upper, (40, ch.n))
+        for key in ch.frame_ids:
+            p, R = bc.pose(q, key)
+            J = bc.jacobian(q, key)
+            for t in range(len(q)):
+                ch.fk(q[t])
+                p1, R1 = ch.pose(key)
+                assert np.abs(p[t] - p1).max() < 1e-10 and np.abs(R[t] - R1).max() < 1e-10
+                assert np.abs(J[t] - ch.jacobian(key)).max() < 1e-10
+
+
+def test_batched_log3_exp3_and_box_ls_match_the_single_versions():
+    import pinocchio as pin
+
+    from retarget_ros.chain_batch import box_ls, exp3, log3
+    from retarget_ros.upper_body_ik import _box_ls
+
+    rng = np.random.default_rng(2)
+    axes = rng.normal(size=(60, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([np.full(10, 1e-9), np.full(10, 1e-5), rng.uniform(0, 3, 30), np.pi - np.logspace(-9, -2, 10)])
+    w = axes * angles[:, None]
+    R = exp3(w)
+    for i in range(len(w)):
+        assert np.abs(R[i] - pin.exp3(w[i])).max() < 1e-12
+        assert np.abs(log3(R[i:i + 1])[0] - pin.log3(R[i])).max() < 1e-6  # ~pi: the axis sign is a convention
+    assert np.abs(log3(R[:50]) - w[:50]).max() < 1e-9
+    A = rng.normal(size=(50, 20, 12))
+    H = np.swapaxes(A, 1, 2) @ A + 1e-3 * np.eye(12)
+    g = 3 * rng.normal(size=(50, 12))
+    lo, hi = -rng.random((50, 12)), rng.random((50, 12))
+    x = box_ls(H, g, lo, hi)
+    assert all(np.abs(x[t] - _box_ls(H[t], g[t], lo[t], hi[t])).max() < 1e-10 for t in range(50))
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_batched_ik_reaches_reachable_targets_as_the_sequential_solver(name):
+    from retarget_ros.chain_batch import batch_chain, solve_pose
+    from retarget_ros.lower_body import ROT_WEIGHT, _chain_pose_ik
+
+    robot = RobotModel.load(name)
+    for foot in ("left", "right"):
+        ch, q_true = _leg_samples(robot, foot, 200, 0.3)
+        bc = batch_chain(ch)
+        p_t, R_t = bc.pose(q_true, "sole")
+        home = robot.q_joints_initial()[ch.idx]
+        q, ep, er, its = solve_pose(bc, "sole", p_t, R_t, np.tile(home, (len(q_true), 1)), ch.q_lower, ch.q_upper,
+                                    1e-4, 1e-3, 30, 1e-8, ROT_WEIGHT)
+        assert ep.max() < 1e-4 and er.max() < 1e-3
+        assert np.all((q >= ch.q_lower) & (q <= ch.q_upper))
+        p, _ = bc.pose(q, "sole")  # the reported errors are the real ones
+        assert np.allclose(np.linalg.norm(p - p_t, axis=1), ep, atol=1e-12)
+        for t in range(0, len(q_true), 10):  # frame by frame the same iteration as the sequential solver
+            q1, _, _, it1 = _chain_pose_ik(ch, "sole", p_t[t], R_t[t], home, ch.q_lower, ch.q_upper, 1e-4, 1e-3, 30, 1e-8)
+            assert np.abs(q1 - q[t]).max() < 1e-6 and it1 == its[t]
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_batched_ik_unreachable_targets_end_as_the_sequential_solver(name):
+    from retarget_ros.chain_batch import batch_chain, solve_pose
+    from retarget_ros.lower_body import ROT_WEIGHT, _chain_pose_ik
+
+    robot = RobotModel.load(name)
+    ch, q_true = _leg_samples(robot, "left", 60, 0.3, seed=3)
+    bc = batch_chain(ch)
+    p_t, R_t = bc.pose(q_true, "sole")
+    p_t = p_t - np.array([0.0, 0.0, 0.4])  # 40 cm lower: out of reach
+    rw = np.where(np.arange(len(p_t)) % 2, ROT_WEIGHT, 0.05)  # a rotation weight per frame
+    seeds = q_true.copy()
+    q, ep, er, _ = solve_pose(bc, "sole", p_t, R_t, seeds, ch.q_lower, ch.q_upper, 1e-4, 1e-3, 30, 1e-8, rw)
+    assert ep.min() > 0.05
+    assert np.all((q >= ch.q_lower) & (q <= ch.q_upper))
+    for t in range(len(p_t)):
+        _, ep1, er1, _ = _chain_pose_ik(ch, "sole", p_t[t], R_t[t], seeds[t], ch.q_lower, ch.q_upper, 1e-4, 1e-3, 30,
+                                        1e-8, rw[t])
+        assert ep[t] + rw[t] * er[t] <= ep1 + rw[t] * er1 + 1e-6
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_batched_leg_ik_trajectory_as_the_sequential_one(name):
+    # a squat too deep for the legs in its middle (off target there: the sequential path's frames),
+    # a swing phase with a turned foot: the batched trajectory is never worse frame by frame,
+    # inside the limits and no less continuous
+    from retarget_ros.lower_body import LowerBodyOptions, leg_ik_trajectory
+    from retarget_ros.robot_model import rot_z
+
+    robot = RobotModel.load(name)
+    T = 240
+    s = np.linspace(0.0, 1.0, T)
+    q0 = robot.q_initial()
+    foot = {f: robot.sole_pose(q0, f) for f in ("left", "right")}
+    pel = np.tile(q0[:3], (T, 1))
+    pel[:, 2] += 0.12 * np.sin(np.pi * s) - 0.05 * np.sin(3 * np.pi * s) ** 2  # up (out of reach), then down
+    pel[:, 0] += 0.1 * np.sin(2 * np.pi * s)
+    Rp = np.stack([rot_z(0.3 * np.sin(2 * np.pi * t)) for t in s])
+    stance = np.ones(T, bool)
+    stance[140:200] = False
+    cost = {}
+    for f in ("left", "right"):
+        fp = np.tile(foot[f][0], (T, 1))
+        fR = np.tile(foot[f][1], (T, 1, 1))
+        fp[~stance, 2] += 0.1 * np.sin(np.linspace(0, np.pi, (~stance).sum()))
+        fR[~stance] = rot_z(0.9) @ fR[~stance]
+        kw = {"restart_mask": stance, "swing_rot_weight": LowerBodyOptions().swing_rot_weight}
+        out = {b: leg_ik_trajectory(robot, pel, Rp, fp, fR, f, batched=b, **kw) for b in (False, True)}
+        ch = robot.leg_chain(f)
+        for b, (q, ep, er, ok) in out.items():
+            assert np.all((q >= ch.q_lower - 1e-12) & (q <= ch.q_upper + 1e-12))
+            cost[f, b] = ep + 0.3 * er
+        assert (~out[False][3]).sum() > 10  # the case has off-target frames
+        assert np.all(cost[f, True] <= cost[f, False] + 1e-3)
+        assert out[True][3].sum() >= out[False][3].sum()
+        jump = {b: np.abs(np.diff(out[b][0], axis=0)).max() for b in out}
+        assert jump[True] <= jump[False] + 0.02
+
+
 def test_flight_raises_with_frames_and_short_flight_is_bridged():
     T = 300
     h = np.zeros(T)

@@ -1,0 +1,301 @@
+"""Serial-chain kinematics and pose IK vectorised over frames (numpy), for whole trajectories.
+
+:class:`BatchChain` is built from a :class:`~retarget_ros.robot_model.KinematicChain` (its reduced
+pinocchio model gives each joint's fixed placement and revolute axis, the tracked frames'
+placements and the constant root transform) and evaluates T configurations at once:
+forward kinematics of the tracked frames (``pose``) and their geometric Jacobians (``jacobian``,
+6 x n, [linear; angular], root-frame axes), both equal to ``KinematicChain.pose`` /
+``KinematicChain.jacobian`` frame by frame.
+
+:func:`solve_pose` is the per-frame Levenberg-Marquardt of ``lower_body._chain_pose_ik`` run on
+all frames together: the same weighting (position 1, rotation ``rot_weight`` m/rad, optionally
+per frame), the same adaptive damping, step rejection (up to 4 trials per iteration), 0.3 rad
+step cap, projection on the joint limits and stopping rules, each frame with its own state; a
+frame leaves the batch as soon as it has converged or stalled. Python loops run over joints and
+iterations, never over frames, which is what makes a trajectory of a thousand frames cheap.
+Batched helpers for the same kind of work: ``log3``, ``exp3``, ``skew`` and ``box_ls`` (the
+box-constrained least squares of ``upper_body_ik._box_ls``, per row).
+
+A BatchChain also holds a private pinocchio Data of the chain's model, for single-configuration
+kernels that want pinocchio itself without disturbing the KinematicChain's cached state.
+"""
+
+from __future__ import annotations
+
+from weakref import WeakKeyDictionary
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ConfigError
+
+MAX_STEP = 0.3  # rad: largest joint change of one LM step
+TRIALS = 4  # damping increases (x10) tried before an iteration gives up
+NEAR_PI = 1e-3  # rad: below pi - this the rotation axis comes from the skew part, above from the symmetric part
+
+
+def log3(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), as ``pin.log3`` per matrix."""
+    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    s2 = np.linalg.norm(v, axis=-1)  # 2 sin(theta)
+    theta = np.arctan2(s2, tr - 1.0)  # accurate near 0, unlike arccos
+    # theta / (2 sin theta), with its series near 0
+    small = theta < 1e-4
+    factor = np.where(small, 0.5 + theta * theta / 12.0, theta / np.where(small, 1.0, s2))
+    out = v * factor[..., None]
+    near_pi = theta > np.pi - NEAR_PI
+    if np.any(near_pi):
+        # sin(theta) ~ 0: the axis from the symmetric part (R + R^T)/2 - cos(theta) I = (1 - cos) a a^T
+        Rn, vn, th = R[near_pi], v[near_pi], theta[near_pi]
+        c = (tr[near_pi] - 1.0) / 2.0
+        B = 0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - c[:, None, None] * np.eye(3)
+        k = np.argmax(np.einsum("tii->ti", B), axis=1)
+        col = B[np.arange(len(k)), :, k]
+        a = col / np.linalg.norm(col, axis=1, keepdims=True)
+        a *= np.where(np.einsum("ti,ti->t", a, vn) < 0.0, -1.0, 1.0)[:, None]
+        out[near_pi] = a * th[:, None]
+    return out
+
+
+class BatchChain:
+    """The kinematics of a KinematicChain for T configurations at once (see the module doc).
+
+    Joint j's rotation in its parent is ``placement_j * Rot(axis_j, q_j)``; written as
+    ``A_j + sin(q_j) B_j + cos(q_j) C_j`` (Rodrigues with the placement folded in) a joint costs
+    one (3T, 3) x (3, 11) matrix product for all frames and a few elementwise operations.
+    """
+
+    def __init__(self, chain):
+        model = chain.model
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        self.n = chain.n
+        self.q_lower = chain.q_lower
+        self.q_upper = chain.q_upper
+        root = chain._root_inv  # universe -> chain root: every pose below is in the root frame
+        self._R0 = root.rotation.copy()
+        self._p0 = root.translation.copy()
+        # per joint, one (3, 11) block [A | B | C | placement translation | placement rotation @ axis]:
+        # R_parent @ block gives, in one product, everything the joint adds (see joint_frames)
+        self._blocks = np.empty((self.n, 3, 11))
+        for j in range(1, model.njoints):
+            if model.parents[j] != j - 1:
+                raise ConfigError(f"chain {chain.joint_names}: joint '{model.names[j]}' does not follow its predecessor")
+            S = np.asarray(data.joints[j].S).reshape(6)
+            if np.linalg.norm(S[:3]) > 1e-12 or abs(np.linalg.norm(S[3:]) - 1.0) > 1e-9:
+                raise ConfigError(f"chain {chain.joint_names}: joint '{model.names[j]}' is not a revolute joint")
+            a = S[3:]
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            P = model.jointPlacements[j]
+            Rp = P.rotation
+            # Rot(a, q) = I + sin q K + (1 - cos q) K^2
+            self._blocks[j - 1] = np.hstack([Rp @ (np.eye(3) + K @ K), Rp @ K, -Rp @ K @ K,
+                                             P.translation[:, None], (Rp @ a)[:, None]])
+        # for single configurations (lower_body._chain_pose_ik): pinocchio itself, on a private
+        # Data so the KinematicChain's cached forward kinematics stay valid
+        self.model = model
+        self.data = model.createData()
+        self.frame_ids = dict(chain.frame_ids)
+        self.root = None if chain._root_is_identity else root
+        # tracked frames: (index of the joint they hang from, 0 = the chain's fixed base;
+        # placement as a (3, 4) block [rotation | translation])
+        self.frames: dict[str, tuple[int, np.ndarray]] = {}
+        for key, fid in chain.frame_ids.items():
+            fr = model.frames[fid]
+            parent = fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent
+            self.frames[key] = (int(parent), np.hstack([fr.placement.rotation, fr.placement.translation[:, None]]))
+
+    # ---- kinematics ---------------------------------------------------------------------------
+
+    def joint_frames(self, q: np.ndarray, upto: int | None = None) -> tuple[list, list, list]:
+        """Rotations (T,3,3), origins (T,3) and axes (T,3) in the root frame for configurations
+        ``q`` (T, n): of the chain base (index 0; no axis: None) and joints 1..upto (default all)."""
+        q = np.asarray(q, float)
+        T = len(q)
+        upto = self.n if upto is None else upto
+        Rs, ps, axes = [np.broadcast_to(self._R0, (T, 3, 3))], [np.broadcast_to(self._p0, (T, 3))], [None]
+        s, c = np.sin(q[:, :upto, None, None]), np.cos(q[:, :upto, None, None])
+        for j in range(upto):
+            if j == 0:  # the base is fixed
+                X = (self._R0 @ self._blocks[0])[None]
+            else:  # one (3T, 3) x (3, 11) product: much faster in numpy than stacked 3x3 products
+                X = (Rs[-1].reshape(-1, 3) @ self._blocks[j]).reshape(T, 3, 11)
+            Rs.append(X[:, :, 0:3] + s[:, j] * X[:, :, 3:6] + c[:, j] * X[:, :, 6:9])
+            ps.append(ps[-1] + X[:, :, 9])
+            axes.append(np.broadcast_to(X[:, :, 10], (T, 3)))
+        return Rs, ps, axes
+
+    def frame_pose(self, key: str, Rs: list, ps: list) -> tuple[np.ndarray, np.ndarray]:
+        """(pos (T,3), R (T,3,3)) of a tracked frame from ``joint_frames``' output."""
+        parent, block = self.frames[key]
+        T = len(ps[parent])
+        X = (Rs[parent].reshape(-1, 3) @ block).reshape(T, 3, 4)
+        return ps[parent] + X[:, :, 3], X[:, :, :3]
+
+    def pose(self, q: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray]:
+        """(pos (T,3), R (T,3,3)) of a tracked frame in the root frame (``KinematicChain.pose``)."""
+        frames = self.joint_frames(q, self.frames[key][0])
+        return self.frame_pose(key, frames[0], frames[1])
+
+    def frame_jacobian(self, key: str, frames: tuple[list, list, list], p_frame: np.ndarray) -> np.ndarray:
+        """(T, 6, n) Jacobian [linear; angular] of a tracked frame at ``p_frame`` (T,3) from
+        ``joint_frames``' output."""
+        _, ps, axes = frames
+        k = self.frames[key][0]  # joints downstream of the frame do not move it
+        J = np.zeros((len(p_frame), 6, self.n))
+        if k:
+            W = np.stack(axes[1:k + 1], axis=2)  # (T, 3, k): the joint axes
+            D = p_frame[:, :, None] - np.stack(ps[1:k + 1], axis=2)  # joint origin -> frame
+            J[:, 3:, :k] = W
+            J[:, 0, :k] = W[:, 1] * D[:, 2] - W[:, 2] * D[:, 1]  # W x D
+            J[:, 1, :k] = W[:, 2] * D[:, 0] - W[:, 0] * D[:, 2]
+            J[:, 2, :k] = W[:, 0] * D[:, 1] - W[:, 1] * D[:, 0]
+        return J
+
+    def jacobian(self, q: np.ndarray, key: str) -> np.ndarray:
+        """(T, 6, n) Jacobian of a tracked frame, root-frame axes (``KinematicChain.jacobian``)."""
+        frames = self.joint_frames(q, self.frames[key][0])
+        return self.frame_jacobian(key, frames, self.frame_pose(key, frames[0], frames[1])[0])
+
+
+_BATCH: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def batch_chain(chain) -> BatchChain:
+    """The (cached) BatchChain of a KinematicChain."""
+    bc = _BATCH.get(chain)
+    if bc is None:
+        bc = _BATCH[chain] = BatchChain(chain)
+    return bc
+
+
+# --------------------------------------------------------------------------------------------
+# Batched Levenberg-Marquardt pose IK
+# --------------------------------------------------------------------------------------------
+
+def pose_error(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray,
+               with_jacobian: bool = False):
+    """(T, 6) [target - position; log3(R_target R^T)] of a tracked frame at ``q`` (T, n); with
+    ``with_jacobian`` also its (T, 6, n) Jacobian there (one forward pass for both)."""
+    frames = bc.joint_frames(q, bc.frames[key][0])
+    p, R = bc.frame_pose(key, frames[0], frames[1])
+    e = np.concatenate([p_t - p, log3(R_t @ np.swapaxes(R, -1, -2))], axis=1)
+    return (e, bc.frame_jacobian(key, frames, p)) if with_jacobian else e
+
+
+def _weighted_cost(e: np.ndarray, w: np.ndarray) -> np.ndarray:
+    we = e * w
+    return np.einsum("ti,ti->t", we, we)
+
+
+def _norm3(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ti,ti->t", v, v))
+
+
+def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: np.ndarray, lo: np.ndarray,
+               hi: np.ndarray, tol_pos: float, tol_rot: float, max_iter: int | np.ndarray, damping: float,
+               rot_weight: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pose IK of frame ``key`` for T root-frame targets (``p_t`` (T,3), ``R_t`` (T,3,3)) from
+    seeds ``q0`` (T, n); ``max_iter`` and ``rot_weight`` (m/rad) a number or one per frame. Frame
+    by frame the same iteration as ``lower_body._chain_pose_ik``; returns ``(q (T,n),
+    position_error (T,), rotation_error (T,), iterations (T,) int)``, iterations counted as that
+    function's ``it``."""
+    q = np.clip(np.asarray(q0, float), lo, hi)
+    T, n = q.shape
+    max_iter = np.broadcast_to(np.asarray(max_iter, int), (T,))
+    w = np.ones((T, 6))
+    w[:, 3:] = np.broadcast_to(np.asarray(rot_weight, float), (T,))[:, None]
+    e, J = pose_error(bc, key, p_t, R_t, q, with_jacobian=True)  # J: at q, kept for accepted steps
+    cost = _weighted_cost(e, w)
+    lam = np.full(T, 1e-4)
+    its = np.maximum(max_iter - 1, 0)
+    active = np.arange(T)
+    eye = np.eye(n)
+    for it in range(int(max_iter.max(initial=0))):
+        a = active[max_iter[active] > it]
+        done = (_norm3(e[a, :3]) < tol_pos) & (_norm3(e[a, 3:]) < tol_rot)
+        its[a[done]] = it
+        a = a[~done]
+        if not len(a):
+            active = a
+            break
+        Jw = J[a] * w[a, :, None]
+        Jt = np.swapaxes(Jw, 1, 2)
+        JtJ = Jt @ Jw
+        g = np.einsum("tki,tk->ti", Jw, w[a] * e[a])
+        improved = np.zeros(len(a))
+        accepted = np.zeros(len(a), bool)
+        pending = np.arange(len(a))  # positions in a still looking for a step that lowers the cost
+        for _ in range(TRIALS):
+            f = a[pending]
+            dq = np.linalg.solve(JtJ[pending] + (lam[f] + damping)[:, None, None] * eye, g[pending][:, :, None])[:, :, 0]
+            step = np.max(np.abs(dq), axis=1)
+            dq *= np.minimum(1.0, MAX_STEP / np.maximum(step, 1e-300))[:, None]
+            q_new = np.clip(q[f] + dq, lo, hi)
+            e_new, J_new = pose_error(bc, key, p_t[f], R_t[f], q_new, with_jacobian=True)
+            c_new = _weighted_cost(e_new, w[f])
+            ok = c_new < cost[f]
+            fo = f[ok]
+            improved[pending[ok]] = cost[fo] - c_new[ok]
+            accepted[pending[ok]] = True
+            q[fo], e[fo], cost[fo], J[fo] = q_new[ok], e_new[ok], c_new[ok], J_new[ok]
+            lam[fo] = np.maximum(lam[fo] / 3.0, 1e-7)
+            lam[f[~ok]] *= 10.0
+            pending = pending[~ok]
+            if not len(pending):
+                break
+        stop = ~accepted | (improved < 1e-12)
+        its[a[stop]] = it
+        active = a[~stop]
+    return q, _norm3(e[:, :3]), _norm3(e[:, 3:]), its
+
+
+# --------------------------------------------------------------------------------------------
+# Small batched helpers
+# --------------------------------------------------------------------------------------------
+
+def exp3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (T,3,3) of rotation vectors (T,3), as ``pin.exp3`` per vector."""
+    th = np.sqrt(np.einsum("ti,ti->t", w, w))
+    small = th < 1e-6
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th * th / 6.0, np.sin(th) / safe)  # sin(th)/th
+    b = np.where(small, 0.5 - th * th / 24.0, (1.0 - np.cos(th)) / (safe * safe))  # (1-cos th)/th^2
+    K = skew(w)
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """(T,3,3) cross-product matrices of (T,3) vectors."""
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return K
+
+
+def box_ls(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per row: min 1/2 x'Hx - g'x s.t. lo <= x <= hi, for (T,n,n) H and (T,n) g, lo, hi; the
+    active-set iteration of ``upper_body_ik._box_ls`` (fix the violated bounds, re-solve the
+    free variables) on all rows at once: a fixed variable's row and column become the identity
+    so every row keeps an n x n system."""
+    x = np.linalg.solve(H, g[..., None])[..., 0]
+    T, n = g.shape
+    viol = (x < lo) | (x > hi)
+    fixed = np.zeros((T, n), bool)
+    rows = np.flatnonzero(viol.any(axis=1))
+    for _ in range(n):
+        if not len(rows):
+            break
+        fixed[rows] |= viol[rows]
+        xr = np.minimum(np.maximum(x[rows], lo[rows]), hi[rows])
+        fr = fixed[rows]
+        free = ~fr
+        Hr = H[rows]
+        M = Hr * (free[:, :, None] & free[:, None, :])
+        M[:, np.arange(n), np.arange(n)] += fr
+        rhs = np.where(free, g[rows] - np.einsum("tij,tj->ti", Hr, np.where(fr, xr, 0.0)), xr)
+        x[rows] = np.linalg.solve(M, rhs[..., None])[..., 0]
+        viol[rows] = ((x[rows] < lo[rows]) | (x[rows] > hi[rows])) & free
+        rows = rows[viol[rows].any(axis=1) & free.any(axis=1)]
+    return np.minimum(np.maximum(x, lo), hi)
