@@ -15,6 +15,16 @@ from .errors import ConfigError
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
 
+def real_data_dir() -> Path | None:
+    """The shared real-mocap folder: RETARGET_DATA_DIR, else ../shared/data beside the source tree."""
+    import os
+
+    for c in (os.environ.get("RETARGET_DATA_DIR"), PACKAGE_ROOT.parent / "shared" / "data"):
+        if c and Path(c).is_dir():
+            return Path(c).resolve()
+    return None
+
+
 def config_dir() -> Path:
     """The config/ folder: the source tree's, else the installed share/retarget_ros/config."""
     candidates = [PACKAGE_ROOT / "config"]

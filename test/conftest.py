@@ -14,6 +14,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from retarget_ros.ros_env import ros_environment  # noqa: E402
+from retarget_ros.config import real_data_dir  # noqa: E402  (tests import it from here)
 
 # Domains 20..59 for the suite (helpers' scratch runs use others); one per test, never reused in a run.
 _DOMAINS = itertools.cycle(range(20, 60))
@@ -29,14 +30,6 @@ def ros_env(domain_id) -> dict:
     env = ros_environment(domain_id)
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     return env
-
-
-def real_data_dir() -> Path | None:
-    candidates = [os.environ.get("RETARGET_DATA_DIR"), REPO.parent / "shared" / "data", REPO / ".." / "shared" / "data"]
-    for c in candidates:
-        if c and Path(c).is_dir():
-            return Path(c).resolve()
-    return None
 
 
 @pytest.fixture(scope="session")

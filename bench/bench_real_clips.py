@@ -1,0 +1,83 @@
+"""The real-clip table: plan quality and performance in MuJoCo, controllers on and off, per robot.
+
+    .venv/bin/python bench/bench_real_clips.py [--robots g1,talos] [--clips default,modern,salsa,walk]
+
+Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
+(the dynamic mapping's output, issue 6) and its median error to the desired ZMP, the pelvis RMS distance to the
+scaled actor for the proposed ZMP (Eq. 6) and Nakaoka's baseline (Fig. 7), and the MuJoCo
+performance with the controllers on and off (fall time, measured ZMP inside, measured-vs-desired
+ZMP RMS; issue 7). Clips: ``default`` is the demo clip (first 5 s of the CMU modern dance), the
+others are the whole recordings from ../shared/data (or RETARGET_DATA_DIR).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import BAGS, ROOT, report  # noqa: E402
+
+from retarget_ros.config import real_data_dir  # noqa: E402
+
+OFF = {"pelvis_zmp": False, "orientation": False, "foot_impedance": False}
+
+
+def clip_sources() -> dict:
+    data = real_data_dir()
+    out = {"default": BAGS / "cmu_05_02_modern_dance_5s"}
+    if data is not None:
+        out.update(modern=data / "dance" / "cmu_05_02_modern_dance.amc", salsa=data / "dance" / "cmu_60_01_salsa.bvh",
+                   walk=data / "forceplates" / "FunctionalWalk.c3d")
+    return out
+
+
+def performed(p) -> str:
+    state = f"falls at {p.fall_time:.2f} s" if p.fell else "no fall"
+    return f"{state}, {100 * p.zmp_inside_fraction:.1f} %, {1e3 * p.zmp_rms:.0f} mm"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--robots", default="g1,talos")
+    ap.add_argument("--clips", default="default,modern,salsa,walk")
+    args = ap.parse_args()
+    from retarget_ros.perform import perform
+    from retarget_ros.pipeline import PipelineOptions, convert_clip
+
+    sources = clip_sources()
+    rows = []
+    for robot in args.robots.split(","):
+        for clip in args.clips.split(","):
+            if clip not in sources:
+                print(f"{clip}: no data (../shared/data not found), skipped")
+                continue
+            t0 = time.perf_counter()
+            res = convert_clip(sources[clip], robot, PipelineOptions(compare_nakaoka=True, perform=True))
+            off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
+            d, n, on = res.dynamic, res.nakaoka, res.performance
+            rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
+                         n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
+            note = f"{robot}, {clip}"
+            report(f"clip_{clip}_{robot}_planned_zmp_inside", 100 * d.zmp_in_support_fraction, "%", note)
+            report(f"clip_{clip}_{robot}_pelvis_rms_proposed", 1e3 * d.pelvis_rms_to_scaled_actor_m, "mm", note)
+            report(f"clip_{clip}_{robot}_pelvis_rms_nakaoka", 1e3 * n.pelvis_rms_to_scaled_actor_m, "mm", note)
+            for tag, p in (("on", on), ("off", off)):
+                report(f"clip_{clip}_{robot}_{tag}_fall_time", p.fall_time if p.fell else None, "s", note + " (none: no fall)")
+                report(f"clip_{clip}_{robot}_{tag}_zmp_inside", 100 * p.zmp_inside_fraction, "%", note)
+                report(f"clip_{clip}_{robot}_{tag}_zmp_rms", 1e3 * p.zmp_rms, "mm", note)
+            print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s", flush=True)
+    print()
+    print("| clip | robot | planned ZMP inside | planned median error | pelvis RMS proposed / Nakaoka "
+          "| performed, controllers on | controllers off |")
+    print("|---|---|---|---|---|---|---|")
+    for clip, robot, inside, med, pel, pel_n, on, off in rows:
+        print(f"| {clip} | {robot} | {100 * inside:.1f} % | {1e3 * med:.1f} mm | {1e3 * pel:.0f} / {1e3 * pel_n:.0f} mm "
+              f"| {on} | {off} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
