@@ -124,6 +124,7 @@ import numpy as np
 
 from .errors import InputError
 from .motion import MocapMotion
+from .timebase import SampledAtRate
 
 log = logging.getLogger(__name__)
 
@@ -182,7 +183,7 @@ UPPER_BODY_TEMPLATE: dict[str, tuple[float, float, float]] = {
 # the type
 # ---------------------------------------------------------------------------------------------
 @dataclass
-class HumanLandmarks:
+class HumanLandmarks(SampledAtRate):
     """Standard anatomical landmarks and segment frames over ``frame_count`` frames at ``rate_hz``.
 
     ``positions``: name -> (T,3) metres (names in ``LANDMARK_NAMES``); ``rotations``: name ->
@@ -217,10 +218,6 @@ class HumanLandmarks:
         for v in self.rotations.values():
             return int(v.shape[0])
         return 0
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.arange(self.frame_count) / self.rate_hz
 
     def point(self, name: str) -> np.ndarray:
         """(T,3) trajectory of one landmark."""

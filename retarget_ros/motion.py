@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .timebase import SampledAtRate
 
 
 @dataclass
@@ -34,7 +35,7 @@ class ForcePlateSeries:
 
 
 @dataclass
-class MocapMotion:
+class MocapMotion(SampledAtRate):
     """Named points (markers or joint centres) over ``frame_count`` frames at ``rate_hz``."""
 
     point_names: list[str]
@@ -70,14 +71,6 @@ class MocapMotion:
     @property
     def frame_count(self) -> int:
         return self.positions.shape[0]
-
-    @property
-    def duration_s(self) -> float:
-        return self.frame_count / self.rate_hz
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.arange(self.frame_count) / self.rate_hz
 
     @property
     def has_force_plates(self) -> bool:

@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .footprint import Footprint
+from .timebase import SampledAtRate
 from .zmp_trajectory import ZmpTrajectory
 
 
 @dataclass
-class RobotMotion:
+class RobotMotion(SampledAtRate):
     robot: str
     rate_hz: float
     joint_names: list[str]
@@ -52,14 +53,6 @@ class RobotMotion:
     @property
     def frame_count(self) -> int:
         return self.q_joints.shape[0]
-
-    @property
-    def duration_s(self) -> float:
-        return self.frame_count / self.rate_hz
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.arange(self.frame_count) / self.rate_hz
 
     def q_full(self, frame: int) -> np.ndarray:
         """Pinocchio free-flyer configuration [pos(3), quat xyzw(4), joints] of one frame."""

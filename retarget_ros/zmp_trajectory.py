@@ -6,9 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .timebase import SampledAtRate
+
 
 @dataclass
-class ZmpTrajectory:
+class ZmpTrajectory(SampledAtRate):
     """xy (T,2) metres in the world frame at ``rate_hz``; ``method`` names how it was made
     ('human-model', 'force-plates', 'projection' (Eq. 6), 'nakaoka', 'multibody', 'measured')."""
 
@@ -25,10 +27,6 @@ class ZmpTrajectory:
     @property
     def frame_count(self) -> int:
         return self.xy.shape[0]
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.arange(self.frame_count) / self.rate_hz
 
     def points3(self) -> np.ndarray:
         return np.column_stack([self.xy, np.full(self.frame_count, self.ground_z)])
