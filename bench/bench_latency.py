@@ -9,7 +9,9 @@
    the figure is the delay ABOVE THE FASTEST FRAME (it includes the player's pacing jitter).
 3. /map_dynamic service round trip (retarget_msgs/srv/MapDynamic) with a small invalid request
    (zmp_method='bench_invalid', empty motion: answered at once with STATUS_INVALID_REQUEST), from a
-   persistent client whose executor is spun in this thread (spin_once loop).
+   persistent client whose executor is spun in this thread (spin_once loop); then the whole call
+   for a 10 s clip at 100 Hz (synthetic sway, G1: serialisation, transfer both ways, validation,
+   the dynamic mapping) beside the same mapping called as a library function in this process.
 
     .venv/bin/python bench/bench_latency.py [--quick] [--pings 2000] [--calls 500]
 """
@@ -194,7 +196,8 @@ def service_rtt(domain_id: int, calls: int, warmup: int = 20) -> dict:
             st = fut.result().status
             statuses[st] = statuses.get(st, 0) + 1
             rtts.append(dt)
-        return {"rtt": stats_ms(rtts), "statuses": statuses, "timeouts": timeouts,
+        full = _full_calls(part, client, graph)
+        return {"rtt": stats_ms(rtts), "statuses": statuses, "timeouts": timeouts, "full": full,
                 "invalid_ok": statuses.get(MapDynamic.Response.STATUS_INVALID_REQUEST, 0) == len(rtts)}
     except Exception:
         print(f"service log tail:\n{graph_log_tail(graph)}")
@@ -202,6 +205,37 @@ def service_rtt(domain_id: int, calls: int, warmup: int = 20) -> dict:
     finally:
         graph.stop()
         part.close()
+
+
+def _full_calls(part, client, graph, calls: int = 3) -> dict:
+    """Wall time of whole MapDynamic calls on a 10 s, 100 Hz clip, and of the library call."""
+    from retarget_msgs.srv import MapDynamic
+
+    from retarget_ros.dynamic_mapping import map_dynamic, sway_motion
+    from retarget_ros.robot_model import RobotModel
+    from retarget_ros.ros.messages import robot_motion_msg
+
+    robot = RobotModel.load("g1")
+    motion = sway_motion(robot, duration_s=10.0, rate_hz=100.0)
+    lib, srv, status = [], [], []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        map_dynamic(motion, robot)
+        lib.append(time.perf_counter() - t0)
+        req = MapDynamic.Request()
+        req.zmp_method = "projection"
+        t0 = time.perf_counter()
+        req.motion = robot_motion_msg(motion)
+        fut = client.call_async(req)
+        while not fut.done() and time.perf_counter() - t0 < 120.0:
+            part.executor.spin_once(timeout_sec=1.0)
+            graph.raise_if_failed()
+        if not fut.done():
+            client.remove_pending_request(fut)
+            raise TimeoutError("/map_dynamic: no answer to a 10 s clip within 120 s")
+        srv.append(time.perf_counter() - t0)
+        status.append(int(fut.result().status))
+    return {"library_s": min(lib), "service_s": min(srv), "statuses": status, "frames": motion.frame_count}
 
 
 def main() -> int:
@@ -253,6 +287,13 @@ def main() -> int:
         note = "MapDynamic invalid request (STATUS_INVALID_REQUEST), persistent client, spin_once loop, across processes"
         report("map_dynamic_rtt_p50", sv["rtt"]["p50"], "ms", note)
         report("map_dynamic_rtt_p99", sv["rtt"]["p99"], "ms", note)
+        full = sv["full"]
+        print(f"  10 s clip at 100 Hz ({full['frames']} frames), best of 3: service call {full['service_s']:.3f} s, "
+              f"library call {full['library_s']:.3f} s (ratio {full['service_s'] / full['library_s']:.2f}), "
+              f"statuses {full['statuses']}")
+        note = "G1 sway 10 s at 100 Hz, whole MapDynamic call across processes (best of 3)"
+        report("map_dynamic_10s_clip_service_s", full["service_s"], "s", note)
+        report("map_dynamic_10s_clip_library_s", full["library_s"], "s", "the same mapping as a library call, this process")
         if not sv["invalid_ok"] or sv["timeouts"]:
             print("  WARNING: not every call was answered with STATUS_INVALID_REQUEST")
             rc = 1
