@@ -2,7 +2,9 @@
 
 Run: .venv/bin/python bench/bench_dynamic_mapping.py [--robot g1 talos] [--repeat 3] [--real]
 Clip: the synthetic double-support sway (dynamic_mapping.sway_motion). Modes: the paper's loop
-(zmp_feedback off) and with the multibody-ZMP feedback. ``--real``: also the CMU salsa (2242
+(zmp_feedback off) and with the multibody-ZMP feedback, each with the legs' batched kinematics
+(the default) and with pinocchio frame by frame (batched_kinematics=False, the reference) side by
+side, best of --repeat interleaved runs. ``--real``: also the CMU salsa (2242
 frames, 120 Hz) through the kinematic mapping (human ZMP from human_model) and the dynamic
 mapping: time of each and the combined frames/s (target 1000 frames/s).
 """
@@ -34,18 +36,22 @@ def main():
         motion = sway_motion(robot, args.duration, args.rate)
         T = motion.frame_count
         for fb in (False, True):
-            best, res = float("inf"), None
+            best = {b: (float("inf"), None) for b in (True, False)}
             for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                r = map_dynamic(motion, robot, DynamicOptions(zmp_feedback=fb))
-                dt = time.perf_counter() - t0
-                if dt < best:
-                    best, res = dt, r
+                for batched in best:
+                    t0 = time.perf_counter()
+                    r = map_dynamic(motion, robot, DynamicOptions(zmp_feedback=fb, batched_kinematics=batched))
+                    dt = time.perf_counter() - t0
+                    if dt < best[batched][0]:
+                        best[batched] = (dt, r)
+            (dt_b, res), (dt_p, _) = best[True], best[False]
             stages = ", ".join(f"{k} {v * 1e3:.0f}" for k, v in res.timings_s.items() if k != "total")
-            print(f"{name:6s} feedback={'on ' if fb else 'off'} {T} frames: {best:.3f} s = {T / best:7.0f} frames/s, "
-                  f"{res.iterations} iterations ({res.status}); stages [ms]: {stages}")
-            report(f"dynamic_mapping_{name}_feedback_{'on' if fb else 'off'}_fps", T / best, "frames/s",
-                   f"{T} frames sway, {res.iterations} iterations")
+            print(f"{name:6s} feedback={'on ' if fb else 'off'} {T} frames: {dt_b:.3f} s = {T / dt_b:7.0f} frames/s "
+                  f"(pinocchio frame by frame: {dt_p:.3f} s = {T / dt_p:.0f} frames/s), {res.iterations} iterations "
+                  f"({res.status}); stages [ms]: {stages}")
+            tag = f"dynamic_mapping_{name}_feedback_{'on' if fb else 'off'}"
+            report(f"{tag}_fps", T / dt_b, "frames/s", f"{T} frames sway, {res.iterations} iterations")
+            report(f"{tag}_per_frame_pinocchio_fps", T / dt_p, "frames/s", f"{T} frames sway, batched_kinematics=False")
             print(f"        ZMP RMS {res.zmp_rms_error_m * 1e3:.2f} mm, min margin {res.zmp_min_margin_m * 1e3:.1f} mm, "
                   f"inside {res.zmp_in_support_fraction:.1%}, pelvis change/iter [mm] "
                   f"{[round(c * 1e3, 4) for c in res.pelvis_change_m]}")

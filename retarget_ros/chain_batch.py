@@ -13,8 +13,8 @@ per frame), the same adaptive damping, step rejection (up to 4 trials per iterat
 step cap, projection on the joint limits and stopping rules, each frame with its own state; a
 frame leaves the batch as soon as it has converged or stalled. Python loops run over joints and
 iterations, never over frames, which is what makes a trajectory of a thousand frames cheap.
-Batched helpers for the same kind of work: ``log3``, ``exp3``, ``skew`` and ``box_ls`` (the
-box-constrained least squares of ``upper_body_ik._box_ls``, per row).
+Batched helpers for the same kind of work: ``log3``, ``exp3``, ``cross``, ``skew`` and ``box_ls``
+(the box-constrained least squares of ``upper_body_ik._box_ls``, per row).
 
 A BatchChain also holds a private pinocchio Data of the chain's model, for single-configuration
 kernels that want pinocchio itself without disturbing the KinematicChain's cached state.
@@ -63,7 +63,7 @@ class BatchChain:
 
     Joint j's rotation in its parent is ``placement_j * Rot(axis_j, q_j)``; written as
     ``A_j + sin(q_j) B_j + cos(q_j) C_j`` (Rodrigues with the placement folded in) a joint costs
-    one (3T, 3) x (3, 11) matrix product for all frames and a few elementwise operations.
+    four (3T, 3) x (3, k) matrix products for all frames and a few elementwise operations.
     """
 
     def __init__(self, chain):
@@ -76,9 +76,10 @@ class BatchChain:
         root = chain._root_inv  # universe -> chain root: every pose below is in the root frame
         self._R0 = root.rotation.copy()
         self._p0 = root.translation.copy()
-        # per joint, one (3, 11) block [A | B | C | placement translation | placement rotation @ axis]:
-        # R_parent @ block gives, in one product, everything the joint adds (see joint_frames)
-        self._blocks = np.empty((self.n, 3, 11))
+        # per joint A, B, C and [placement translation | placement rotation @ axis] (3, 2): R_parent
+        # times each gives what the joint adds (see joint_frames)
+        self._rodrigues = np.empty((self.n, 3, 3, 3))
+        self._offsets = np.empty((self.n, 3, 2))
         for j in range(1, model.njoints):
             if model.parents[j] != j - 1:
                 raise ConfigError(f"chain {chain.joint_names}: joint '{model.names[j]}' does not follow its predecessor")
@@ -90,8 +91,8 @@ class BatchChain:
             P = model.jointPlacements[j]
             Rp = P.rotation
             # Rot(a, q) = I + sin q K + (1 - cos q) K^2
-            self._blocks[j - 1] = np.hstack([Rp @ (np.eye(3) + K @ K), Rp @ K, -Rp @ K @ K,
-                                             P.translation[:, None], (Rp @ a)[:, None]])
+            self._rodrigues[j - 1] = (Rp @ (np.eye(3) + K @ K), Rp @ K, -Rp @ K @ K)
+            self._offsets[j - 1] = np.column_stack([P.translation, Rp @ a])
         # for single configurations (lower_body._chain_pose_ik): pinocchio itself, on a private
         # Data so the KinematicChain's cached forward kinematics stay valid
         self.model = model
@@ -108,22 +109,32 @@ class BatchChain:
 
     # ---- kinematics ---------------------------------------------------------------------------
 
-    def joint_frames(self, q: np.ndarray, upto: int | None = None) -> tuple[list, list, list]:
+    def joint_frames(self, q: np.ndarray, upto: int | None = None, base: tuple | None = None) -> tuple[list, list, list]:
         """Rotations (T,3,3), origins (T,3) and axes (T,3) in the root frame for configurations
-        ``q`` (T, n): of the chain base (index 0; no axis: None) and joints 1..upto (default all)."""
+        ``q`` (T, n): of the chain base (index 0; no axis: None) and joints 1..upto (default all).
+        ``base``: (R (T,3,3), p (T,3)), the root frame's pose per frame in another frame (e.g.
+        the world): everything comes out in that frame instead."""
         q = np.asarray(q, float)
         T = len(q)
         upto = self.n if upto is None else upto
-        Rs, ps, axes = [np.broadcast_to(self._R0, (T, 3, 3))], [np.broadcast_to(self._p0, (T, 3))], [None]
+        if base is None:
+            Rs, ps = [np.broadcast_to(self._R0, (T, 3, 3))], [np.broadcast_to(self._p0, (T, 3))]
+        else:
+            Rs, ps = [base[0] @ self._R0], [base[1] + np.einsum("tij,j->ti", base[0], self._p0)]
+        axes = [None]
         s, c = np.sin(q[:, :upto, None, None]), np.cos(q[:, :upto, None, None])
         for j in range(upto):
-            if j == 0:  # the base is fixed
-                X = (self._R0 @ self._blocks[0])[None]
-            else:  # one (3T, 3) x (3, 11) product: much faster in numpy than stacked 3x3 products
-                X = (Rs[-1].reshape(-1, 3) @ self._blocks[j]).reshape(T, 3, 11)
-            Rs.append(X[:, :, 0:3] + s[:, j] * X[:, :, 3:6] + c[:, j] * X[:, :, 6:9])
-            ps.append(ps[-1] + X[:, :, 9])
-            axes.append(np.broadcast_to(X[:, :, 10], (T, 3)))
+            # (3T, 3) x (3, k) products (a fixed base: 3 x 3): much faster in numpy than stacked
+            # 3 x 3 products, and each result contiguous
+            R_parent = self._R0 if j == 0 and base is None else Rs[-1].reshape(-1, 3)
+            XA, XB, XC = ((R_parent @ M).reshape(-1, 3, 3) for M in self._rodrigues[j])
+            X = (R_parent @ self._offsets[j]).reshape(-1, 3, 2)
+            R = s[:, j] * XB
+            R += XA
+            R += c[:, j] * XC
+            Rs.append(R)
+            ps.append(ps[-1] + X[:, :, 0])
+            axes.append(X[:, :, 1] if len(X) == T else np.broadcast_to(X[:, :, 1], (T, 3)))
         return Rs, ps, axes
 
     def frame_pose(self, key: str, Rs: list, ps: list) -> tuple[np.ndarray, np.ndarray]:
@@ -264,6 +275,18 @@ def exp3(w: np.ndarray) -> np.ndarray:
     b = np.where(small, 0.5 - th * th / 24.0, (1.0 - np.cos(th)) / (safe * safe))  # (1-cos th)/th^2
     K = skew(w)
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (..., 3) arrays (broadcast), the same values, a few times faster on
+    many small vectors."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
 
 
 def skew(v: np.ndarray) -> np.ndarray:

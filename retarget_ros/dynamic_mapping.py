@@ -51,7 +51,13 @@ after the iteration, the pelvis is lowered there (smooth window, by the shortfal
 ``reach_relief_max_m``) and the mapping run again; a round is kept only when fewer frames stay
 unreached. Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
 median error 49 -> 0.3 mm; on the dances no round was kept (their unreached frames are limited by
-the ankles and the swing leg, not the knee).
+the ankles and the swing leg, not the knee). A trial is given up after
+``reach_relief_check_iterations`` (4) iterations when its fewest unreached frames so far exceed
+the kept run's in the same iterations by 10 % (and 5 frames): both runs go through the iteration
+alike, and on the real clips (modern dance, its first 5 s, salsa, FunctionalWalk; G1 and Talos:
+10 trials) every trial that ended worse was that far behind by then (16-150 %), the two that
+were kept ahead (-7 %, -87 %). The kept result is the same; a trial costs 4 iterations instead
+of up to 20.
 
 Swing legs riding the pelvis (``swing_rides_pelvis``, off): a swing leg keeps its joint angles and
 its sole moves with the pelvis shift (faded in/out over ``swing_ride_ramp_s`` at lift-off and
@@ -62,28 +68,38 @@ G1 walk and salsa plans worse), so it is an option.
 Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
 ``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
 
-Performance: per iteration one pass of pinocchio per frame (computeJointJacobians, CoM Jacobian,
-two sole Jacobians) with one reused Data; everything else is batched numpy over frames.
+Performance: the mapping moves only the pelvis x, y and the legs, so per iteration the legs are
+evaluated for all frames at once (CoM and its Jacobian, sole poses and Jacobians, the centroidal
+momentum rate: chain_batch kinematics and a batched Newton-Euler pass over the 6 leg bodies), the
+rest of the body through terms taken once from pinocchio (``_Kinematics``; equal to pinocchio
+frame by frame to rounding, ``batched_kinematics=False`` runs that instead); everything else is
+batched numpy over frames. The active-set re-solve of a step covers only the frames with a locked
+joint. G1, CMU modern dance (1123 frames): 1.5 s -> 0.45 s (bench/bench_pipeline.py).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
+from .chain_batch import batch_chain, cross, log3
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
-from .multibody_zmp import centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
+from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import RobotMotion
 from .support_polygon import fraction_inside, signed_margin
 from .zmp_trajectory import ZmpTrajectory
 
 MIN_FRAMES = 10
+UNREACHED_M = 5e-3  # a frame's CoM this far from the pendulum target counts as unreached
+# a reach relief trial is given up early when 10 % (and 5 frames) more frames stay unreached
+RELIEF_GIVE_UP_MARGIN, RELIEF_GIVE_UP_FRAMES = 0.1, 5
 ZMP_METHODS = ("projection", "nakaoka")
 
 
@@ -118,9 +134,13 @@ class DynamicOptions:
     zdd_min_fraction_g: float = 0.8  # CoM z'' is clipped to >= -0.8 g for the pendulum (Eq. 7 singular at -g)
     swing_rides_pelvis: bool = False  # swing legs keep their angles (soles move with the pelvis shift) instead of holding the pelvis back (not in the paper; off: measured worse in MuJoCo, see the module doc)
     swing_ride_ramp_s: float = 0.1  # ... fading in after lift-off and out before touch-down over this time
+    batched_kinematics: bool = True  # legs evaluated for all frames at once (False: pinocchio frame by frame, the reference)
     reach_relief_rounds: int = 3  # rounds lowering the pelvis where the legs cannot reach the CoM (0: off; see map_dynamic)
     reach_relief_max_m: float = 0.10  # total lowering cap
     reach_relief_sigma_s: float = 0.15  # Gaussian sigma of the lowering window
+    # a trial is given up after this many iterations when its unreached frames stay clearly above
+    # the kept run's in the same iterations (0: every trial runs to the end)
+    reach_relief_check_iterations: int = 4
 
 
 @dataclass
@@ -145,6 +165,7 @@ class DynamicResult:
     joints_clamped: int = 0  # leg joint values clamped to limits in the last step
     reach_limited_frames: int = 0  # frames whose pelvis step was limited by the leg reach in the last step
     com_unreached_frames: int = 0  # frames whose output CoM xy is > 5 mm from the pendulum target
+    com_unreached_per_iteration: list[int] = field(default_factory=list)  # the same at the start of each iteration
     smoothed_frames: int = 0  # frames whose pelvis correction was smoothed (around unreached frames)
     desired_zmp_min_margin_m: float = float("nan")
     zmp_median_error_m: float = float("nan")  # median of the same error (robust to a jerky input's spikes)
@@ -252,14 +273,24 @@ def desired_zmp(motion: RobotMotion, method: str) -> ZmpTrajectory:
 
 
 class _Kinematics:
-    """Per-frame pinocchio evaluations with one reused Data; results in preallocated arrays."""
+    """What the resolution reads per frame (CoM and its Jacobian, sole poses and Jacobians, hip
+    positions) in preallocated arrays, and the centroidal dynamics of a motion.
 
-    def __init__(self, robot, T: int):
+    One mapping moves only the pelvis x, y and the 12 leg joints, so by default (``batched``) the
+    legs are evaluated for all frames at once (chain_batch) and the rest of the body enters
+    through terms those coordinates do not change (its mass moment about the pelvis, its momentum
+    rate apart from the pelvis acceleration), taken from the last pinocchio pass over a motion
+    with the same other coordinates (the centroidal pass before the iteration). Without one, or
+    with ``batched=False``: pinocchio frame by frame with one reused Data (the reference; both
+    agree to rounding)."""
+
+    def __init__(self, robot, T: int, batched: bool = True):
         self.model = robot.model
         self.data = self.model.createData()
         self.fids = [robot.sole_frame_ids["left"], robot.sole_frame_ids["right"]]
         self.leg_v = [robot.leg_joint_ids[s] + 6 for s in ("left", "right")]
         self.cols = np.concatenate([np.arange(3)] + self.leg_v)  # base linear + 12 leg columns
+        self.leg_c = [slice(3, 9), slice(9, 15)]  # the legs' columns in cols
         nc = self.cols.size
         self.com = np.empty((T, 3))
         self.Jc = np.empty((T, 3, nc))
@@ -278,8 +309,30 @@ class _Kinematics:
             sole = d0.oMf[robot.sole_frame_ids[s]]
             self.ankle_in_sole.append(sole.rotation.T @ (ank - sole.translation))
             self.reach.append(float(np.linalg.norm(d0.oMf[hf].translation - ank)))
+        self.legs = None
+        if batched:
+            chains = [robot.leg_chain(s) for s in ("left", "right")]
+            self.legs = [batch_chain(c) for c in chains]
+            self.leg_q = [c.q_idx for c in chains]
+            bodies = [[self.model.inertias[self.model.getJointId(j)] for j in c.joint_names] for c in chains]
+            self.body_mass = [np.array([b.mass for b in leg]) for leg in bodies]
+            self.body_lever = [np.array([b.lever for b in leg]) for leg in bodies]
+            self.body_inertia = [np.array([b.inertia for b in leg]) for leg in bodies]  # about the body CoM, body axes
+            self.rest_mass = self.mass - sum(float(m.sum()) for m in self.body_mass)
+            # the chains' root frame (the pelvis) in the base frame: the same for both legs
+            root = chains[0]._root_inv.inverse()
+            self.root_R, self.root_p = root.rotation.copy(), root.translation.copy()
+            self.moving_q = np.concatenate([[0, 1]] + self.leg_q)
+            self.fixed_q = np.setdiff1d(np.arange(self.model.nq), self.moving_q)
+        self._rest = None  # what the batched evaluation takes from the last pinocchio pass (_remember_rest)
+        self._frames = None  # (pelvis xy and legs, both legs' world joint frames) of the last batched pass
 
     def evaluate(self, q_all: np.ndarray) -> None:
+        if self._batched_for(q_all):
+            moment = self._rest.moment + self._leg_pass(q_all, 0) + self._leg_pass(q_all, 1)
+            self.com[:] = q_all[:, :3] + moment / self.mass
+            self.Jc[:, :, :3] = self._rest.base_R  # every body moves with the base
+            return
         model, data, cols = self.model, self.data, self.cols
         fl, fr = self.fids
         jcj, ufp, jcom, gfj = pin.computeJointJacobians, pin.updateFramePlacement, pin.jacobianCenterOfMass, pin.getFrameJacobian
@@ -294,10 +347,13 @@ class _Kinematics:
                 self.foot_R[k, t] = M.rotation
                 self.Jf[k, t] = gfj(model, data, fid, LWA)[:, cols]
                 self.hip_pos[k, t] = ufp(model, data, self.hip_fids[k]).translation
+        self._remember_rest(q_all, self.com)
 
     def centroidal(self, q_all: np.ndarray, rate_hz: float, feet: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM, centroidal momentum rate (linear, angular); with ``feet`` also the sole poses
         (into foot_pos / foot_R) from the same forward kinematics."""
+        if self._batched_for(q_all) and self._rest.dynamics is not None and self._rest.dynamics.rate_hz == rate_hz:
+            return self._centroidal_legs(q_all, rate_hz, feet)
         v, a = finite_difference_velocities(q_all, rate_hz)
         model = self.model
 
@@ -307,7 +363,147 @@ class _Kinematics:
                 self.foot_pos[k, t] = M.translation
                 self.foot_R[k, t] = M.rotation
 
-        return centroidal_dynamics(model, q_all, v, a, self.data, read_feet if feet else None)
+        out = centroidal_dynamics(model, q_all, v, a, self.data, read_feet if feet else None)
+        self._remember_rest(q_all, out[0], (rate_hz, v, a) + out[1:])
+        return out
+
+    def rows(self, rows: np.ndarray) -> SimpleNamespace:
+        """The per-frame arrays the pelvis step reads, of some frames only."""
+        return SimpleNamespace(com=self.com[rows], Jc=self.Jc[rows], Jf=self.Jf[:, rows], hip_pos=self.hip_pos[:, rows],
+                               ankle_in_sole=self.ankle_in_sole, reach=self.reach)
+
+    # ---- the batched evaluation ------------------------------------------------------------
+
+    def _batched_for(self, q_all: np.ndarray) -> bool:
+        return (self.legs is not None and self._rest is not None
+                and np.array_equal(q_all[:, self.fixed_q], self._rest.fixed_q))
+
+    def _leg_frames(self, q_all: np.ndarray) -> list[tuple[list, list, list]]:
+        """Both legs' joint frames (chain_batch.joint_frames) in the world; the last ones again
+        if the pelvis and legs have not moved since (a centroidal pass, then an evaluation)."""
+        moving = q_all[:, self.moving_q]
+        if self._frames is not None and np.array_equal(moving, self._frames[0]):
+            return self._frames[1]
+        rest = self._rest
+        base = (rest.root_R, q_all[:, :3] + rest.root_offset)
+        frames = [bc.joint_frames(q_all[:, self.leg_q[k]], base=base) for k, bc in enumerate(self.legs)]
+        self._frames = (moving.copy(), frames)
+        return frames
+
+    def _body_coms(self, k: int, frames: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """Joint origins and body CoMs (T,6,3) of leg k in the world."""
+        Rs, ps, _ = frames
+        T = len(ps[0])
+        coms = [p + (R.reshape(-1, 3) @ lever).reshape(T, 3) for R, p, lever in zip(Rs[1:], ps[1:], self.body_lever[k])]
+        return np.stack(ps[1:], axis=1), np.stack(coms, axis=1)
+
+    def _leg_pass(self, q_all: np.ndarray, k: int) -> np.ndarray:
+        """Leg k for all frames: its sole pose, sole and CoM Jacobians (into the arrays) and hip
+        position; returns its mass moment about the pelvis origin (T,3), world axes."""
+        bc, c = self.legs[k], self.leg_c[k]
+        frames = self._leg_frames(q_all)[k]
+        Rs, ps, axes = frames
+        self.foot_pos[k], self.foot_R[k] = bc.frame_pose("sole", Rs, ps)
+        self.hip_pos[k] = bc.frame_pose("hip", Rs, ps)[0]
+        Jf = self.Jf[k]
+        Jf[:] = 0.0
+        Jf[:, :3, :3] = self._rest.base_R  # the free-flyer's linear velocity is in the base frame
+        Jf[:, :, c] = bc.frame_jacobian("sole", frames, self.foot_pos[k])
+        origins, coms = self._body_coms(k, frames)
+        m = self.body_mass[k]
+        moment_below = np.cumsum((m[:, None] * coms)[:, ::-1], axis=1)[:, ::-1]  # of the bodies from joint j down
+        mass_below = np.cumsum(m[::-1])[::-1]
+        # joint j moves the bodies from j down: dc/dq_j = sum_i m_i w_j x (c_i - p_j) / M
+        Jcom = cross(np.stack(axes[1:], axis=1), moment_below - mass_below[:, None] * origins) / self.mass
+        self.Jc[:, :, c] = np.swapaxes(Jcom, 1, 2)
+        return self._leg_moment(k, coms, q_all)
+
+    def _leg_moment(self, k: int, coms: np.ndarray, q_all: np.ndarray) -> np.ndarray:
+        """Leg k's mass moment about the pelvis origin (T,3), world axes, from its body CoMs."""
+        m = self.body_mass[k]
+        return np.einsum("j,tja->ta", m, coms) - m.sum() * q_all[:, :3]
+
+    def _leg_dynamics(self, q_all: np.ndarray, k: int, qd: np.ndarray, qdd: np.ndarray, omega: np.ndarray,
+                      alpha: np.ndarray, pdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Leg k's mass moment about the pelvis origin, momentum rate (m c'') and moment rate about
+        the pelvis origin (each (T,3), world), from its joint rates ``qd``, ``qdd`` (T,6) and the
+        base's angular velocity, angular acceleration and origin acceleration (world)."""
+        Rs, ps, axes = frames = self._leg_frames(q_all)[k]
+        origins, coms = self._body_coms(k, frames)
+        p = q_all[:, None, :3]
+        w = np.stack(axes[1:], axis=1)
+        w_qd = w * qd[:, :, None]
+        om = omega[:, None] + np.cumsum(w_qd, axis=1)  # body angular velocities
+        om_parent = np.concatenate([omega[:, None], om[:, :-1]], axis=1)
+        al = alpha[:, None] + np.cumsum(w * qdd[:, :, None] + cross(om_parent, w_qd), axis=1)
+        al_parent = np.concatenate([alpha[:, None], al[:, :-1]], axis=1)
+        # joint origins ride on the parent body, CoMs on their own
+        link = origins - np.concatenate([p, origins[:, :-1]], axis=1)
+        acc_origin = pdd[:, None] + np.cumsum(cross(al_parent, link) + cross(om_parent, cross(om_parent, link)),
+                                              axis=1)
+        r = coms - origins
+        acc = acc_origin + cross(al, r) + cross(om, cross(om, r))
+        m = self.body_mass[k]
+        R = np.stack(Rs[1:], axis=1)
+        om_b, al_b = np.einsum("tjba,tjb->tja", R, om), np.einsum("tjba,tjb->tja", R, al)
+        I = self.body_inertia[k]
+        spin = (np.einsum("jab,tjb->tja", I, al_b, optimize=True)  # d/dt(I w), body axes
+                + cross(om_b, np.einsum("jab,tjb->tja", I, om_b, optimize=True)))
+        torque = np.einsum("j,tja->ta", m, cross(coms - p, acc)) + np.einsum("tjab,tjb->ta", R, spin)
+        return self._leg_moment(k, coms, q_all), np.einsum("j,tja->ta", m, acc), torque
+
+    def _base_and_leg_rates(self, q_all: np.ndarray, rate_hz: float) -> tuple[np.ndarray, list, list]:
+        """Base origin acceleration (T,3) and the legs' joint rates (T,6) as finite_difference_velocities."""
+        dt = 1.0 / rate_hz
+        X = _diff_pad(q_all[:, np.concatenate([np.arange(3)] + self.leg_q)])
+        xd = (X[2:] - X[:-2]) / (2 * dt)
+        xdd = (X[2:] - 2 * X[1:-1] + X[:-2]) / dt**2
+        return xdd[:, :3], [xd[:, 3:9], xd[:, 9:15]], [xdd[:, 3:9], xdd[:, 9:15]]
+
+    def _legs_dynamics(self, q_all: np.ndarray, rate_hz: float, omega: np.ndarray, alpha: np.ndarray):
+        """Base origin acceleration and both legs' _leg_dynamics summed."""
+        pdd, qd, qdd = self._base_and_leg_rates(q_all, rate_hz)
+        parts = [self._leg_dynamics(q_all, k, qd[k], qdd[k], omega, alpha, pdd) for k in range(2)]
+        return (pdd,) + tuple(a + b for a, b in zip(*parts))
+
+    def _centroidal_legs(self, q_all: np.ndarray, rate_hz: float, feet: bool):
+        """centroidal() from the legs' batched dynamics and the rest of the body's terms."""
+        rest, dyn = self._rest, self._rest.dynamics
+        pdd, moment, force, torque = self._legs_dynamics(q_all, rate_hz, dyn.omega, dyn.alpha)
+        # the rest of the body: its CoM rides on the pelvis origin p (moment S), so
+        # m_r c_r'' = m_r p'' + K_force and its moment rate about p is S x p'' + K_torque
+        com = q_all[:, :3] + (rest.moment + moment) / self.mass
+        dl = self.rest_mass * pdd + dyn.force + force
+        dk = cross(rest.moment, pdd) + dyn.torque + torque - cross(com - q_all[:, :3], dl)
+        if feet:
+            for k, bc in enumerate(self.legs):
+                Rs, ps, _ = self._leg_frames(q_all)[k]
+                self.foot_pos[k], self.foot_R[k] = bc.frame_pose("sole", Rs, ps)
+        return com, dl, dk
+
+    def _remember_rest(self, q_all: np.ndarray, com: np.ndarray, dynamics: tuple | None = None) -> None:
+        """After a pinocchio pass (CoM ``com``; with ``dynamics`` (rate, v, a, h_dot linear,
+        angular) a centroidal one): the terms of all but the legs that the batched evaluation adds."""
+        if self.legs is None:
+            return
+        p = q_all[:, :3]
+        if not self._batched_for(q_all):
+            base_R = Rotation.from_quat(q_all[:, 3:7]).as_matrix()
+            self._rest = SimpleNamespace(fixed_q=q_all[:, self.fixed_q].copy(), base_R=base_R, root_R=base_R @ self.root_R,
+                                         root_offset=base_R @ self.root_p, dynamics=None)
+            self._frames = None
+            legs = sum(self._leg_moment(k, self._body_coms(k, f)[1], q_all) for k, f in enumerate(self._leg_frames(q_all)))
+            self._rest.moment = self.mass * (com - p) - legs
+        rest = self._rest
+        if dynamics is None or (rest.dynamics is not None and rest.dynamics.rate_hz == dynamics[0]):
+            return
+        rate_hz, v, a, dl, dk = dynamics
+        omega = np.einsum("tij,tj->ti", rest.base_R, v[:, 3:6])  # pinocchio's base velocities are local
+        alpha = np.einsum("tij,tj->ti", rest.base_R, a[:, 3:6])
+        pdd, _, force, torque = self._legs_dynamics(q_all, rate_hz, omega, alpha)
+        rest.dynamics = SimpleNamespace(rate_hz=rate_hz, omega=omega, alpha=alpha,
+                                        force=dl - self.rest_mass * pdd - force,
+                                        torque=dk + cross(com - p, dl) - cross(rest.moment, pdd) - torque)
 
 
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
@@ -322,8 +518,7 @@ def _foot_errors(kin: _Kinematics, target_pos, target_R) -> np.ndarray:
     err = np.empty((2,) + target_pos.shape[1:2] + (6,))
     for k in range(2):
         err[k, :, :3] = target_pos[k] - kin.foot_pos[k]
-        Rerr = np.einsum("tij,tkj->tik", target_R[k], kin.foot_R[k])  # R_target R_current^T
-        err[k, :, 3:] = Rotation.from_matrix(Rerr).as_rotvec()
+        err[k, :, 3:] = log3(target_R[k] @ np.swapaxes(kin.foot_R[k], 1, 2))  # log(R_target R_current^T)
     return err
 
 
@@ -428,17 +623,24 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     lo_k = [lo[6 * k:6 * k + 6] for k in range(2)]
     hi_k = [hi[6 * k:6 * k + 6] for k in range(2)]
     tol = 1e-6
-    for attempt in range(2):
-        A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding)
-        d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt, riding)
-        dq = [(W[k] - np.einsum("tij,tj->ti", A[k], d)) * free[k] for k in range(2)]
-        if attempt == 0 and opt.clamp_joint_limits:
-            # active set: lock the joints that sit at a limit and are pushed further out
-            push = [((q[:, leg_q[k]] <= lo_k[k] + tol) & (dq[k] < 0)) | ((q[:, leg_q[k]] >= hi_k[k] - tol) & (dq[k] > 0))
-                    for k in range(2)]
-            if not (push[0].any() or push[1].any()):
-                break
+    A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding)
+    d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt, riding)
+    dq = [W[k] - np.einsum("tij,tj->ti", A[k], d) for k in range(2)]
+    if opt.clamp_joint_limits:
+        # active set: lock the joints that sit at a limit and are pushed further out
+        push = [((q[:, leg_q[k]] <= lo_k[k] + tol) & (dq[k] < 0)) | ((q[:, leg_q[k]] >= hi_k[k] - tol) & (dq[k] > 0))
+                for k in range(2)]
+        rows = np.flatnonzero(push[0].any(axis=1) | push[1].any(axis=1))
+        if len(rows):  # re-solve the frames with a locked joint (the others' step stays as it is)
             free = [1.0 - p for p in push]
+            pick = (lambda per_leg: None if per_leg is None else [a[rows] for a in per_leg])
+            sub = kin.rows(rows)
+            A_r, W_r, d_r = _embedded_step(sub, err[:, rows], com_des[rows], base_xy_to_local[rows], leg_c, pick(free), opt,
+                                           pick(riding))
+            d[rows], reach_limited[rows] = _reach_project(sub, d_r, target_pos[:, rows], target_R[:, rows], opt, pick(riding))
+            for k in range(2):
+                A[k][rows], W[k][rows] = A_r[k], W_r[k]
+                dq[k] = (W[k] - np.einsum("tij,tj->ti", A[k], d)) * free[k]
     big = np.maximum(np.abs(dq[0]).max(axis=1), np.abs(dq[1]).max(axis=1))
     sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
     if opt.clamp_joint_limits:
@@ -498,7 +700,9 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     the pendulum CoM (a stance knee at its straight limit: the pelvis height of the kinematic
     mapping is too high for the shift the ZMP asks), the pelvis is lowered there (a smooth
     window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
-    again from that motion; a round is kept only if it leaves fewer frames unreached."""
+    again from that motion; a round is kept only if it leaves fewer frames unreached. A round
+    clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
+    there (module doc)."""
     opt = options or DynamicOptions()
     res = _map_dynamic_once(motion, robot, opt)
     lowered = np.zeros(motion.frame_count)
@@ -510,7 +714,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
         if res.com_desired is None or res.status == "diverged":
             break
         short = np.linalg.norm(res.motion.com[:, :2] - res.com_desired[:, :2], axis=1)
-        need = np.where(short > 5e-3, short, 0.0)
+        need = np.where(short > UNREACHED_M, short, 0.0)
         if not need.any():
             break
         from scipy.ndimage import gaussian_filter1d, maximum_filter1d
@@ -523,7 +727,19 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
             break
         pelvis = np.asarray(motion.pelvis_position, float).copy()
         pelvis[:, 2] -= lowered + step
-        trial = _map_dynamic_once(replace(motion, pelvis_position=pelvis, **feet), robot, opt_relief)
+        # both runs go through the iteration alike (same schedule, similar start): on the real clips
+        # no trial whose unreached frames stayed well above the kept run's early on ended better
+        k = opt.reach_relief_check_iterations
+        early = res.com_unreached_per_iteration[1:k]
+        give_up = None
+        if k >= 2 and len(early) == k - 1:
+            give_up = (k, min(early) + max(RELIEF_GIVE_UP_MARGIN * min(early), RELIEF_GIVE_UP_FRAMES))
+        trial = _map_dynamic_once(replace(motion, pelvis_position=pelvis, **feet), robot, opt_relief, give_up)
+        if trial is None:
+            res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
+                                f"given up after {k} iterations: more than {give_up[1]:.0f} frames unreached "
+                                f"(the kept run: {min(early)} in the same iterations): not kept")
+            break
         if trial.com_unreached_frames >= res.com_unreached_frames or trial.status == "diverged":
             res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
                                 f"left {trial.com_unreached_frames} frames unreached (before {res.com_unreached_frames}): not kept")
@@ -540,7 +756,11 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     return res
 
 
-def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> DynamicResult:
+def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
+                      give_up: tuple[int, float] | None = None) -> DynamicResult | None:
+    """The mapping of ``motion`` as it is (map_dynamic adds the reach relief rounds). ``give_up``
+    (iteration k, count): None if after iteration k the fewest frames with the CoM unreached at
+    the start of iterations 2..k is still above count (a reach relief trial that is clearly worse)."""
     if opt.zmp_method not in ZMP_METHODS:
         raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
     timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
@@ -571,7 +791,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
 
     q, cols = full_configuration(motion, robot)
     pelvis_in = q[:, 0:2].copy()
-    kin = _Kinematics(robot, T)
+    kin = _Kinematics(robot, T, opt.batched_kinematics)
     target_pos = np.stack([np.asarray(motion.left_foot_position, float), np.asarray(motion.right_foot_position, float)])
     target_R = np.stack([Rotation.from_quat(motion.left_foot_quat).as_matrix(),
                          Rotation.from_quat(motion.right_foot_quat).as_matrix()])
@@ -595,7 +815,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
     Exy = np.eye(3)[:, :2]
     base_xy_to_local = np.einsum("tji,jk->tik", R_base, Exy)  # (T,3,2): local base velocity of a world xy shift
     leg_q = [robot.leg_joint_ids[s] + 7 for s in ("left", "right")]
-    leg_c = [np.arange(3, 9), np.arange(9, 15)]  # their columns in kin.cols
+    leg_c = kin.leg_c
     lo = np.concatenate([robot.q_lower[robot.leg_joint_ids[s]] for s in ("left", "right")])
     hi = np.concatenate([robot.q_upper[robot.leg_joint_ids[s]] for s in ("left", "right")])
     all_leg_q = np.concatenate(leg_q)
@@ -616,6 +836,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
     fb_active = opt.zmp_feedback
     fb_rms_prev = np.inf
     p_in_prev = p_in.copy()
+    unreached: list[int] = []
     for it in range(1, max(1, opt.max_iterations) + 1):
         step_sum = np.zeros(T)
         step_max = 0.0
@@ -636,6 +857,9 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
                                             "motion): clipped there for the pendulum")
                     sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity)
                     com_des = sol.com
+                    unreached.append(int(np.sum(np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > UNREACHED_M)))
+                    if give_up is not None and it == give_up[0] and min(unreached[1:]) > give_up[1]:
+                        return None
                 t2 = time.perf_counter()
                 timings["com_solver"] += t2 - t1
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c,
@@ -801,7 +1025,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
         motion=out, iterations=it, pelvis_change_m=changes, converged=status.startswith("converged"), status=status,
         zmp_min_margin_m=float(finite_margin.min()) if finite_margin.size else float("nan"),
         zmp_in_support_fraction=fraction_inside(margin), zmp_rms_error_m=rms,
-        pelvis_rms_to_scaled_actor_m=pel_rms, timings_s=timings, zmp_desired=zd, com_desired=com_des,
+        pelvis_rms_to_scaled_actor_m=pel_rms, timings_s=timings, com_unreached_per_iteration=unreached, zmp_desired=zd, com_desired=com_des,
         com_error_max_m=(float(np.max(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1)))
                          if com_des is not None else float("nan")),
         foot_error_max_m=float(np.max(np.linalg.norm(ferr[:, :, :3], axis=2))),
@@ -809,7 +1033,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions) -> Dynami
         foot_error_frames=int(np.sum((np.linalg.norm(ferr[:, :, :3], axis=2) > 5e-3).any(axis=0)
                                      | (np.linalg.norm(ferr[:, :, 3:], axis=2) > 0.05).any(axis=0))),
         joints_clamped=clamped, reach_limited_frames=reach_limited, smoothed_frames=smoothed, input_foot_error_max_m=input_foot_error,
-        com_unreached_frames=(int(np.sum(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1) > 5e-3))
+        com_unreached_frames=(int(np.sum(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1) > UNREACHED_M))
                               if com_des is not None else T),
         pendulum_zmp_rms_error_m=pend_rms, input_zmp_rms_error_m=input_rms,
         zmp_median_error_m=float(np.median(e[ok])) if ok.any() else float("nan"),

@@ -65,12 +65,13 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   (it was unreachable there anyway); ``smooth_swing_only_unreachable`` limits it to those frames.
 * ``swing_rot_weight`` 0.05 m/rad: a SWING frame whose sole the leg cannot reach and that the IK
   (orientation weight ROT_WEIGHT 0.3 m/rad) leaves more than 5 mm below its target is re-solved
-  with this orientation weight, kept if the sole sinks less (:func:`leg_ik_trajectory`). On the
-  CMU modern dance (4.8-5.0 s, a turned-out gliding foot) the plain IK put the swing sole 4.5 cm
-  into the floor; the simulated G1 stood on it and fell at 5.35 s; with it: 5.79 s (controllers
-  off 5.66 s), planned ZMP RMS 330 -> 213 mm. Cost: FunctionalWalk's planned ZMP inside the
-  support 66.6 -> 54.2 %, median error 9.6 -> 49 mm (RMS 1020 -> 832 mm; its fall time unchanged,
-  0.72 -> 0.71 s); the salsa unchanged (1.96 s). ``swing_rot_weight=None``: off.
+  with this orientation weight, kept if the sole sinks less (:func:`leg_ik_trajectory`; all such
+  frames in one batch after the warm-started pass, whose later frames start from the plain
+  solution). On the CMU modern dance (4.8-5.0 s, a turned-out gliding foot) the plain IK put the
+  swing sole 4.5 cm into the floor; the simulated G1 stood on it and fell at 5.35 s; with it:
+  5.79 s (controllers off 5.66 s), planned ZMP RMS 330 -> 213 mm. Cost: FunctionalWalk's planned
+  ZMP inside the support 66.6 -> 54.2 %, median error 9.6 -> 49 mm (RMS 1020 -> 832 mm; its fall
+  time unchanged, 0.72 -> 0.71 s); the salsa unchanged (1.96 s). ``swing_rot_weight=None``: off.
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
 """
@@ -106,6 +107,7 @@ ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientati
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
 BRANCH_JUMP = 0.1  # rad: a batched leg solution this far from the previous frame's is re-solved warm-started
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
+SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
 
 
 @dataclass
@@ -234,7 +236,9 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
     foot must be met; a swing foot prefers continuity). ``swing_rot_weight`` (m/rad; None: off):
     a frame outside ``restart_mask`` (swing) whose sole ends more than SWING_LOW_TOL below its
     target (unreachable) is re-solved with this orientation weight, kept if the sole sinks less
-    (an unreachable swing foot gives up its orientation before its height above the floor).
+    (an unreachable swing foot gives up its orientation before its height above the floor); these
+    re-solves run together after the warm-started pass, so the next frames are warm-started from
+    the plain solution (a frame-by-frame re-solve cost ~0.3 s on the modern dance).
 
     ``batched`` (default): first all frames at once (chain_batch.solve_pose, BATCH_ITER
     iterations), each from its row of ``q_init`` (T, 6) (e.g. a previous pass's solution; default
@@ -252,26 +256,43 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
     targets = _sole_targets(pelvis_pos, pelvis_R, foot_pos, foot_R)
     first = restart = None
     if batched and Tn:
-        lo, hi = chain.q_lower, chain.q_upper
-        bc = batch_chain(chain)
         seeds = np.tile(q_home, (Tn, 1)) if q_init is None else np.array(q_init, float)
         if q_init is None:
             seeds[0] = q_seed
-        q, ep, er, _ = solve_pose(bc, "sole", *targets, seeds, lo, hi, tol_pos, tol_rot, min(BATCH_ITER, max_iter), 1e-8,
-                                  ROT_WEIGHT)
+        q, ep, er = _pose_ik_frames(chain, *targets, seeds, tol_pos, tol_rot, min(BATCH_ITER, max_iter), ROT_WEIGHT)
         on_target = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
         first = (q, ep, er, on_target)
-        # the restarts from the initial pose the sequential path may need, solved together
+        # the restarts from the initial pose the sequential path may need, solved together (a few:
+        # left to the sequential path, which solves only those it needs)
         may = np.flatnonzero(~on_target if restart_mask is None else ~on_target & restart_mask)
-        q2, ep2, er2, _ = solve_pose(bc, "sole", targets[0][may], targets[1][may], np.tile(q_home, (len(may), 1)),
-                                     lo, hi, tol_pos, tol_rot, max_iter, 1e-8, ROT_WEIGHT)
-        restart = {t: (q2[i], ep2[i], er2[i]) for i, t in enumerate(may)}
+        restart = {}
+        if len(may) >= SMALL_BATCH:
+            q2, ep2, er2 = _pose_ik_frames(chain, targets[0][may], targets[1][may], np.tile(q_home, (len(may), 1)),
+                                           tol_pos, tol_rot, max_iter, ROT_WEIGHT)
+            restart = {t: (q2[i], ep2[i], er2[i]) for i, t in enumerate(may)}
     out, ep, er = _leg_ik_sequential(chain, q_home, q_seed, targets, pelvis_R, tol_pos=tol_pos, tol_rot=tol_rot,
                                      max_iter=max_iter, warm_iter=warm_iter, restart_pos=restart_pos,
                                      restart_mask=restart_mask, swing_rot_weight=swing_rot_weight, first=first,
                                      restart=restart)
     reachable = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
     return out, ep, er, reachable
+
+
+def _pose_ik_frames(chain, p_t: np.ndarray, R_t: np.ndarray, q0: np.ndarray, tol_pos: float, tol_rot: float,
+                    max_iter: int, rot_weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, position error, rotation error) of the sole pose IK of frames (root-frame targets) from
+    seeds ``q0``: chain_batch.solve_pose, or for fewer than SMALL_BATCH frames _chain_pose_ik frame
+    by frame (the same iteration, without a batch's fixed cost per iteration)."""
+    lo, hi = chain.q_lower, chain.q_upper
+    if len(p_t) >= SMALL_BATCH:
+        q, ep, er, _ = solve_pose(batch_chain(chain), "sole", p_t, R_t, q0, lo, hi, tol_pos, tol_rot, max_iter, 1e-8,
+                                  rot_weight)
+        return q, ep, er
+    q, ep, er = np.empty((len(p_t), chain.n)), np.empty(len(p_t)), np.empty(len(p_t))
+    for i in range(len(p_t)):
+        q[i], ep[i], er[i], _ = _chain_pose_ik(chain, "sole", p_t[i], R_t[i], q0[i], lo, hi, tol_pos, tol_rot, max_iter,
+                                              1e-8, rot_weight)
+    return q, ep, er
 
 
 def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot, max_iter, warm_iter, restart_pos,
@@ -284,6 +305,7 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
     ep = np.empty(Tn)
     er = np.empty(Tn)
     lo, hi = chain.q_lower, chain.q_upper
+    sinking = {}  # swing frame -> how far its sole ends below the target (re-solved after the loop)
     for t in range(Tn):
         if first is not None and first[3][t] and _max_abs(first[0][t] - q) <= BRANCH_JUMP:
             q, out[t], ep[t], er[t] = first[0][t], first[0][t], first[1][t], first[2][t]
@@ -298,16 +320,10 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
                 q, ep[t], er[t], _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, 1e-8)
             if (swing_rot_weight is not None and restart_mask is not None and not restart_mask[t]
                     and ep[t] > SWING_LOW_TOL):
-                # unreachable swing sole that ends BELOW its target (into the floor): give up
-                # orientation first; kept if the sole then sinks less
                 chain.fk(q)
                 sink = -float((Rp @ (chain.position("sole") - p_t))[2])
                 if sink > SWING_LOW_TOL:
-                    q4, ep4, er4, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter,
-                                                     1e-8, swing_rot_weight)
-                    sink4 = -float((Rp @ (chain.position("sole") - p_t))[2])
-                    if sink4 < sink - 1e-3:
-                        q, ep[t], er[t] = q4, ep4, er4
+                    sinking[t] = sink
             if ep[t] > restart_pos and (restart_mask is None or restart_mask[t]):  # trapped (e.g. knee at a limit): restart
                 if restart is not None and t in restart:
                     q2, ep2, er2 = restart[t]
@@ -327,8 +343,28 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
                 # reachable target is not given up for continuity (a swing frame is never
                 # restarted, so it would stay trapped for the whole swing)
                 q, ep[t], er[t] = first[0][t], first[1][t], first[2][t]
+                sinking.pop(t, None)
         out[t] = q
+    if sinking:
+        _resolve_sinking_swing(chain, out, ep, er, targets, pelvis_R, sinking, tol_pos, tol_rot, max_iter,
+                               swing_rot_weight)
     return out, ep, er
+
+
+def _resolve_sinking_swing(chain, out, ep, er, targets, pelvis_R, sinking: dict, tol_pos, tol_rot, max_iter,
+                           swing_rot_weight) -> None:
+    """Unreachable swing soles that end BELOW their targets (into the floor): re-solved (in place)
+    with the orientation weight ``swing_rot_weight``, so the leg gives up orientation first; a
+    frame keeps the new pose if its sole then sinks less. All such frames in one batch, after the
+    warm-started pass (whose chain of warm starts does not see the new poses)."""
+    ts = np.fromiter(sinking, int, len(sinking))
+    sink = np.fromiter(sinking.values(), float, len(sinking))
+    p_t, R_t = targets[0][ts], targets[1][ts]
+    q, ep_new, er_new = _pose_ik_frames(chain, p_t, R_t, out[ts], tol_pos, tol_rot, max_iter, swing_rot_weight)
+    sink_new = -np.einsum("tj,tj->t", pelvis_R[ts][:, 2], batch_chain(chain).pose(q, "sole")[0] - p_t)
+    better = sink_new < sink - 1e-3
+    keep = ts[better]
+    out[keep], ep[keep], er[keep] = q[better], ep_new[better], er_new[better]
 
 
 def leg_max_reach(robot: RobotModel, foot: str) -> float:

@@ -234,6 +234,56 @@ def test_non_convergence_is_a_status(g1):
     assert res.motion.com is not None
 
 
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_batched_leg_kinematics_equal_pinocchio_frame_by_frame(name):
+    # after one pinocchio pass (the rest of the body's terms), the legs and the pelvis x, y move:
+    # the batched evaluation and centroidal dynamics agree with pinocchio frame by frame
+    from retarget_ros.dynamic_mapping import _Kinematics
+
+    robot = RobotModel.load(name)
+    q = _moving_trajectory(robot, T=200)
+    reference, batched = _Kinematics(robot, len(q), batched=False), _Kinematics(robot, len(q))
+    batched.centroidal(q, RATE)
+    rng = np.random.default_rng(4)
+    for k in range(2):
+        q[:, batched.leg_q[k]] += 0.3 * np.sin(np.outer(np.arange(len(q)) / RATE, rng.uniform(1, 4, 6)))
+    q[:, :2] += 0.05 * np.sin(np.arange(len(q))[:, None] / RATE * [3.0, 2.0])
+    reference.evaluate(q)
+    batched.evaluate(q)
+    assert batched._batched_for(q)  # the batched path, not the fallback
+    for field_name in ("com", "Jc", "Jf", "foot_pos", "foot_R", "hip_pos"):
+        assert np.abs(getattr(batched, field_name) - getattr(reference, field_name)).max() < 1e-12, field_name
+    for a, b in zip(batched.centroidal(q, RATE, feet=True), reference.centroidal(q, RATE, feet=True)):
+        assert np.abs(a - b).max() < 1e-9 * max(1.0, np.abs(b).max())
+    assert np.abs(batched.foot_pos - reference.foot_pos).max() < 1e-12
+    q[:, 7 + robot.joint_index[robot.joint_names[-1]]] += 0.1  # an upper-body joint moved: pinocchio again
+    assert not batched._batched_for(q)
+
+
+def test_batched_mapping_equals_the_pinocchio_reference(g1):
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE, amplitude=0.7, frequency_hz=0.6)
+    fast = map_dynamic(motion, g1, DynamicOptions())
+    ref = map_dynamic(motion, g1, DynamicOptions(batched_kinematics=False))
+    assert fast.iterations == ref.iterations and fast.status == ref.status
+    assert np.abs(fast.motion.q_joints - ref.motion.q_joints).max() < 1e-9
+    assert np.abs(fast.motion.pelvis_position - ref.motion.pelvis_position).max() < 1e-10
+    assert abs(fast.zmp_rms_error_m - ref.zmp_rms_error_m) < 1e-9
+
+
+def test_reach_relief_trial_clearly_behind_is_given_up_early(g1):
+    # the ZMP swings far beyond the feet: the legs cannot carry the CoM there, a lowered pelvis
+    # does not help either; the trial is given up after 4 iterations and the result is the same
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE, amplitude=2.5)
+    early = map_dynamic(motion, g1, DynamicOptions())
+    full = map_dynamic(motion, g1, DynamicOptions(reach_relief_check_iterations=0))
+    assert full.com_unreached_frames > 0 and len(early.com_unreached_per_iteration) == early.iterations
+    assert any("given up after 4 iterations" in m for m in early.messages)
+    assert any("not kept" in m and "given up" not in m for m in full.messages)
+    assert np.array_equal(early.motion.q_joints, full.motion.q_joints)
+    assert np.array_equal(early.motion.pelvis_position, full.motion.pelvis_position)
+    assert early.com_unreached_frames == full.com_unreached_frames
+
+
 @pytest.mark.skipif(importlib.util.find_spec("retarget_ros.zmp_mapping") is None, reason="zmp_mapping not present")
 def test_nakaoka_method_runs(g1):
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)

@@ -124,6 +124,69 @@ def test_unreachable_swing_sole_gives_up_orientation_before_height():
     assert np.allclose(q_st, q_pl)
 
 
+def test_sinking_swing_frames_are_re_solved_together_and_kept_only_if_higher():
+    # swing soles turned and rolled beyond the leg's range, each solved from the initial pose: the
+    # plain IK leaves them below their targets; re-solved together with swing_rot_weight, a frame
+    # keeps the new pose only where its sole then sinks less, as the frame-by-frame solver would
+    import pinocchio as pin
+
+    from retarget_ros.lower_body import (
+        ROT_WEIGHT,
+        SMALL_BATCH,
+        SWING_LOW_TOL,
+        LowerBodyOptions,
+        _chain_pose_ik,
+        _resolve_sinking_swing,
+    )
+    from retarget_ros.robot_model import rot_z
+
+    g1 = RobotModel.load("g1")
+    ch = g1.leg_chain("left")
+    home = g1.q_joints_initial()[ch.idx]
+    ch.fk(home)
+    p0, _ = ch.pose("sole")
+    T = 2 * SMALL_BATCH
+    p_t = np.tile(p0, (T, 1))
+    R_t = np.stack([rot_z(a) @ pin.exp3(np.array([-1.0, 0.0, 0.0])) for a in np.linspace(0.8, 1.2, T)])
+    lo, hi = ch.q_lower, ch.q_upper
+
+    def sink_of(q):
+        return p0[2] - np.array([(ch.fk(qt), ch.position("sole")[2])[1] for qt in q])
+
+    plain = [_chain_pose_ik(ch, "sole", p_t[t], R_t[t], home, lo, hi, 1e-4, 1e-3, 30, 1e-8, ROT_WEIGHT) for t in range(T)]
+    out = np.array([p[0] for p in plain])
+    ep, er = np.array([p[1] for p in plain]), np.array([p[2] for p in plain])
+    sink = sink_of(out)
+    sinking = {t: sink[t] for t in range(T) if sink[t] > SWING_LOW_TOL}
+    assert len(sinking) >= SMALL_BATCH  # solved as a batch
+    before = out.copy()
+    w = LowerBodyOptions().swing_rot_weight
+    _resolve_sinking_swing(ch, out, ep, er, (p_t, R_t), np.tile(np.eye(3), (T, 1, 1)), sinking, 1e-4, 1e-3, 30, w)
+    changed = np.abs(out - before).max(axis=1) > 0
+    assert changed.any() and all(t in sinking for t in np.flatnonzero(changed))
+    assert np.all(sink_of(out)[changed] < sink[changed] - 1e-3)
+    for t in np.flatnonzero(changed):
+        q1, ep1, _, _ = _chain_pose_ik(ch, "sole", p_t[t], R_t[t], before[t], lo, hi, 1e-4, 1e-3, 30, 1e-8, w)
+        assert np.abs(q1 - out[t]).max() < 1e-6 and abs(ep1 - ep[t]) < 1e-9
+
+
+@pytest.mark.parametrize("frames", [5, 40])
+def test_pose_ik_of_a_few_frames_as_of_many(frames):
+    # below SMALL_BATCH frames the IK runs frame by frame, above in one batch: the same results
+    from retarget_ros.chain_batch import batch_chain
+    from retarget_ros.lower_body import ROT_WEIGHT, SMALL_BATCH, _pose_ik_frames
+
+    robot = RobotModel.load("g1")
+    ch, q_true = _leg_samples(robot, "right", 2 * SMALL_BATCH + frames, 0.3, seed=5)
+    p_t, R_t = batch_chain(ch).pose(q_true, "sole")
+    p_t[::3, 2] -= 0.3  # every third out of reach
+    seeds = np.tile(robot.q_joints_initial()[ch.idx], (len(p_t), 1))
+    q_all, ep_all, er_all = _pose_ik_frames(ch, p_t, R_t, seeds, 1e-4, 1e-3, 30, ROT_WEIGHT)
+    q, ep, er = _pose_ik_frames(ch, p_t[:frames], R_t[:frames], seeds[:frames], 1e-4, 1e-3, 30, ROT_WEIGHT)
+    assert np.abs(q - q_all[:frames]).max() < 1e-6
+    assert np.abs(ep - ep_all[:frames]).max() < 1e-9 and np.abs(er - er_all[:frames]).max() < 1e-8
+
+
 # ------------------------------------------------------------------ batched chain kinematics and IK
 
 def _leg_samples(robot, foot, T, spread, seed=0):
@@ -154,13 +217,15 @@ def test_batch_chain_matches_kinematic_chain(name):
                 assert np.abs(J[t] - ch.jacobian(key)).max() < 1e-10
 
 
-def test_batched_log3_exp3_and_box_ls_match_the_single_versions():
+def test_batched_log3_exp3_cross_and_box_ls_match_the_single_versions():
     import pinocchio as pin
 
-    from retarget_ros.chain_batch import box_ls, exp3, log3
+    from retarget_ros.chain_batch import box_ls, cross, exp3, log3
     from retarget_ros.upper_body_ik import _box_ls
 
     rng = np.random.default_rng(2)
+    a, b = rng.normal(size=(30, 6, 3)), rng.normal(size=(6, 3))
+    assert np.array_equal(cross(a, b), np.cross(a, b)) and np.array_equal(cross(b, a), np.cross(b, a))
     axes = rng.normal(size=(60, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     angles = np.concatenate([np.full(10, 1e-9), np.full(10, 1e-5), rng.uniform(0, 3, 30), np.pi - np.logspace(-9, -2, 10)])
