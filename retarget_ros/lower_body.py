@@ -72,6 +72,10 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   5.79 s (controllers off 5.66 s), planned ZMP RMS 330 -> 213 mm. Cost: FunctionalWalk's planned
   ZMP inside the support 66.6 -> 54.2 %, median error 9.6 -> 49 mm (RMS 1020 -> 832 mm; its fall
   time unchanged, 0.72 -> 0.71 s); the salsa unchanged (1.96 s). ``swing_rot_weight=None``: off.
+* ``swing_lowers_pelvis`` False (was True): the reach lowering serves the stance legs only; a
+  swing foot out of reach gives way instead of pulling the pelvis down (the salsa's kicks lowered
+  it 14 cm). G1 planned multibody ZMP inside: modern dance 66.3 -> 69.7 %, FunctionalWalk
+  74.6 -> 84.3 %, salsa 56.6 -> 57.2 %; Talos within 2 % either way.
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
 """
@@ -399,6 +403,7 @@ class LowerBodyOptions:
     switch_blend_s: float = 0.2  # the support-foot weight of the pelvis mapping is smoothed over ~this time
     max_foot_yaw: float = 0.6  # |foot heading - pelvis heading| cap (rad), also capped by the leg's yaw joint (was 1.2: turned-out dance stances put the G1 ankle roll at its limit)
     foot_yaw_margin: float = 0.1  # rad kept from the yaw joint's limits
+    swing_lowers_pelvis: bool = False  # the reach lowering serves swing feet too (was True; see the module doc)
     plan_pelvis_height: bool = False  # pelvis z planned inside the band the legs allow (pelvis_height); False: the max_reach_fraction lowering
     knee_margin: float = 0.25  # rad kept from the knee's straight and flexed limits by the planned height
     ankle_margin: float = 0.08  # rad kept from the ankle pitch/roll limits (stance feet) by the planned height
@@ -760,7 +765,8 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
         pel, pelvis_R, need, band_empty = _planned_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, foot_R, stance,
                                                           rate_hz, o)
     else:
-        pel, pelvis_R, need = _reach_lowered_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, rate_hz, o)
+        pel, pelvis_R, need = _reach_lowered_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, rate_hz, o,
+                                                    None if o.swing_lowers_pelvis else stance)
         band_empty = 0
     lowered = int(np.count_nonzero(need > 1e-3))
     res = LowerBodyResult(pel, pelvis_R, pelvis_scaled, foot_pos, foot_R, r_fps, k,
@@ -795,9 +801,10 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
 
 
 def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,
-                          rate_hz: float, o: LowerBodyOptions):
+                          rate_hz: float, o: LowerBodyOptions, only: dict | None = None):
     """The session-1 reach rule (``plan_pelvis_height=False``): lower the pelvis by a smoothed
-    running maximum of what the hip->sole distance needs beyond ``max_reach_fraction``.
+    running maximum of what the hip->sole distance needs beyond ``max_reach_fraction``; with
+    ``only`` (foot -> (T,) bool) only those frames of each leg count (the stance legs).
     Returns (pelvis (T,3), pelvis_R, lowering (T,))."""
     T = len(pelvis_scaled)
     pel = pelvis_scaled.copy()
@@ -814,6 +821,8 @@ def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R
         over = dist > dmax
         # lower so that |v + dz e_z| = dmax (v_z < 0): dz = -v_z - sqrt(dmax^2 - horiz2)
         vert_ok = np.sqrt(np.maximum(dmax ** 2 - horiz2, 0.0))
+        if only is not None:
+            over &= only[f]
         need = np.maximum(need, np.where(over, np.maximum(-v[:, 2] - vert_ok, 0.0), 0.0))
     if np.any(need > 1e-6):
         w = max(1, round(o.lowering_smooth_s * rate_hz))

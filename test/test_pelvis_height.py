@@ -102,3 +102,27 @@ def test_empty_band_frames_are_counted_and_bridged():
     assert n_empty == 5
     assert np.all(np.isfinite(z))
     assert np.all((z >= 0.60 - 1e-6) & (z <= 0.70 + 1e-6))
+
+
+def test_reach_lowering_serves_stance_legs_only():
+    """A swing foot kicked out of reach does not pull the pelvis down (swing_lowers_pelvis=False,
+    the default): only the stance legs' reach lowers it."""
+    from retarget_ros.lower_body import LowerBodyOptions, _reach_lowered_pelvis
+
+    robot = RobotModel.load("g1")
+    T = 50
+    qf = robot.q_initial()
+    feet = {f: robot.sole_pose(qf, f) for f in ("left", "right")}
+    foot_pos = {f: np.tile(feet[f][0], (T, 1)) for f in feet}
+    foot_pos["left"][:, 1] += 0.6  # the left foot kicked far out sideways
+    foot_pos["left"][:, 2] += 0.1
+    pel = np.tile(qf[:3], (T, 1))
+    pel[:, 2] -= 0.05  # knees bent well inside the reach fraction
+    pel_R = np.tile(np.eye(3), (T, 1, 1))
+    stance = {"left": np.zeros(T, bool), "right": np.ones(T, bool)}
+    opts = LowerBodyOptions(pre_smooth_pelvis_hz=None)
+    assert not opts.swing_lowers_pelvis
+    _, _, need_all = _reach_lowered_pelvis(robot, pel, pel_R, foot_pos, 100.0, opts)
+    _, _, need_stance = _reach_lowered_pelvis(robot, pel, pel_R, foot_pos, 100.0, opts, stance)
+    assert need_all.min() > 0.05  # the kick alone would lower the pelvis by centimetres
+    assert np.all(need_stance == 0.0)  # the stance leg reaches its foot at this height
