@@ -109,7 +109,13 @@ from .robot_model import RobotModel, as_se3, rot_z
 SWING_LOW_TOL = 0.005  # m: a swing sole this far below its target gets the swing_rot_weight re-solve
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
-BRANCH_JUMP = 0.1  # rad: a batched leg solution this far from the previous frame's is re-solved warm-started
+BRANCH_JUMP = 0.1  # rad at 100 Hz: a batched leg solution this far from the previous frame's is re-solved warm-started
+
+
+def branch_jump(rate_hz: float | None) -> float:
+    """BRANCH_JUMP for a frame rate: a joint moves further between frames at lower rates (at
+    30 Hz the dance's legs move 0.1 rad per frame without changing IK branch)."""
+    return BRANCH_JUMP * max(1.0, 100.0 / rate_hz) if rate_hz else BRANCH_JUMP
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
 
@@ -230,7 +236,7 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
                       foot_R: np.ndarray, foot: str, q_seed=None, *, tol_pos: float = 1e-4, tol_rot: float = 1e-3,
                       max_iter: int = 30, warm_iter: int = 8, restart_pos: float = 0.005,
                       restart_mask: np.ndarray | None = None, swing_rot_weight: float | None = None,
-                      q_init: np.ndarray | None = None, batched: bool = True):
+                      q_init: np.ndarray | None = None, batched: bool = True, rate_hz: float | None = None):
     """Leg IK over a trajectory (T frames), warm-started frame to frame.
 
     Returns ``(q (T,6), position_error (T,), rotation_error (T,), reachable (T,) bool)``. A frame
@@ -248,7 +254,7 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
     iterations), each from its row of ``q_init`` (T, 6) (e.g. a previous pass's solution; default
     the initial pose, frame 0 from ``q_seed``). A reachable target's solution does not depend on
     the seed, so a frame that pass puts on target keeps it, unless its angles jump by more than
-    BRANCH_JUMP from the frame before (another IK branch). Only the other frames take the
+    branch_jump(rate_hz) from the frame before (another IK branch). Only the other frames take the
     sequential path above, warm-started from the frame before: where the target is out of reach
     the result depends on the warm start (the nearest reachable pose near it), which no batch can
     give. ``batched=False``: every frame sequentially (the reference the benches compare with).
@@ -277,7 +283,7 @@ def leg_ik_trajectory(robot: RobotModel, pelvis_pos: np.ndarray, pelvis_R: np.nd
     out, ep, er = _leg_ik_sequential(chain, q_home, q_seed, targets, pelvis_R, tol_pos=tol_pos, tol_rot=tol_rot,
                                      max_iter=max_iter, warm_iter=warm_iter, restart_pos=restart_pos,
                                      restart_mask=restart_mask, swing_rot_weight=swing_rot_weight, first=first,
-                                     restart=restart)
+                                     restart=restart, jump=branch_jump(rate_hz))
     reachable = (ep < 10 * tol_pos) & (er < 10 * tol_rot)
     return out, ep, er, reachable
 
@@ -300,7 +306,7 @@ def _pose_ik_frames(chain, p_t: np.ndarray, R_t: np.ndarray, q0: np.ndarray, tol
 
 
 def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot, max_iter, warm_iter, restart_pos,
-                       restart_mask, swing_rot_weight, first=None, restart=None):
+                       restart_mask, swing_rot_weight, first=None, restart=None, jump=BRANCH_JUMP):
     """leg_ik_trajectory's frame-after-frame path, each frame warm-started from the one before.
     ``first``: a batched pass's (q, ep, er, on_target), kept where on target and on the branch
     of the frame before; ``restart``: frame -> (q, ep, er) from the initial pose, solved already."""
@@ -311,7 +317,7 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
     lo, hi = chain.q_lower, chain.q_upper
     sinking = {}  # swing frame -> how far its sole ends below the target (re-solved after the loop)
     for t in range(Tn):
-        if first is not None and first[3][t] and _max_abs(first[0][t] - q) <= BRANCH_JUMP:
+        if first is not None and first[3][t] and _max_abs(first[0][t] - q) <= jump:
             q, out[t], ep[t], er[t] = first[0][t], first[0][t], first[1][t], first[2][t]
             continue
         Rp = pelvis_R[t]
@@ -779,6 +785,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     if solve_ik:
         for f in FEET:
             q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],
+                                              rate_hz=rate_hz,
                                               swing_rot_weight=o.swing_rot_weight)
             res.leg_q[f] = q
             res.leg_position_error[f] = ep
@@ -899,7 +906,8 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
         pel = _lowpass(res.pelvis_pos, rate_hz, o.smooth_pelvis_hz)
         Rp = _orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
         new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
-                                    restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight) for f in FEET}
+                                    restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
+               for f in FEET}
         worse = np.zeros(T, bool)
         for f in FEET:
             _, ep, er, _ = new[f]
@@ -911,7 +919,8 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
             pel = (1 - w[:, None]) * pel + w[:, None] * res.pelvis_pos
             Rp = _orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
             new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
-                                        restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight) for f in FEET}
+                                        restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
+                   for f in FEET}
         res.pelvis_pos = pel
         res.pelvis_R = Rp
         for f in FEET:
@@ -1095,7 +1104,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
             seed = res.leg_q[f][a - 1] if a > 0 else None
             new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
                                        restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight,
-                                       q_init=res.leg_q[f][sl])
+                                       q_init=res.leg_q[f][sl], rate_hz=rate_hz)
 
         def worst(errs, sl=sl):
             return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())
