@@ -86,13 +86,21 @@ def _limit_to(ax, footprint_positions, xy, pad: float = 0.25) -> None:
     ax.set_ylim(lo[1], hi[1])
 
 
-def plot_force_plate_zmp(t, model_xy, plate_xy, path, title: str = "") -> Path:
-    """Fig. 2: x and y of the model ZMP and the force-plate ZMP, where the plates are loaded."""
+def plot_force_plate_zmp(t, model_xy, plate_xy, path, title: str = "", comparable=None) -> Path:
+    """Fig. 2: x and y of the model ZMP and the force-plate ZMP, where the plates are loaded.
+
+    ``comparable`` (T,) bool, if known: frames where every foot on the ground is on a plate (only
+    there is the plates' COP the whole-body ZMP; human_fit.plate_frames); the RMS in the title is
+    taken over those, else over every loaded frame (and says so)."""
     plt = _plt()
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     loaded = np.isfinite(plate_xy).all(axis=1)
     err = np.linalg.norm(model_xy - plate_xy, axis=1)
     ok = loaded & np.isfinite(err)
+    where = "while the plates are loaded, a foot off them included"
+    if comparable is not None:
+        ok &= np.asarray(comparable, bool)
+        where = "where every foot on the ground is on a plate"
     rms = float(np.sqrt(np.mean(err[ok] ** 2))) * 1000 if ok.any() else float("nan")
     for k, ax in enumerate(axes):
         ax.plot(t, np.where(loaded, plate_xy[:, k], np.nan), "k-", label="force plates")
@@ -101,7 +109,7 @@ def plot_force_plate_zmp(t, model_xy, plate_xy, path, title: str = "") -> Path:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[1].set_xlabel("time (s)")
-    fig.suptitle(title or f"human ZMP: model against force plates (RMS {rms:.0f} mm while loaded)")
+    fig.suptitle(title or f"human ZMP: model against force plates (RMS {rms:.0f} mm {where})")
     return save(fig, path)
 
 
@@ -178,9 +186,12 @@ def clip_plots(result, out_dir: Path) -> list[Path]:
     made.append(plot_pelvis_comparison(result.dynamic, result.nakaoka, path=out_dir / "fig7_pelvis.png",
                                        title=f"{result.clip}: pelvis, proposed vs Nakaoka vs scaled actor"))
     if result.motion.has_force_plates:
+        from .human_fit import plate_frames
+
         cop = result.motion.net_cop()[:, :2]
         made.append(plot_force_plate_zmp(result.motion.times, result.human_zmp.xy[: len(cop)], cop,
-                                         out_dir / "fig2_human_zmp_force_plates.png"))
+                                         out_dir / "fig2_human_zmp_force_plates.png",
+                                         comparable=plate_frames(result.motion, result.landmarks)))
     perf = result.performance
     if perf is not None and perf.series:
         s = perf.series
