@@ -278,36 +278,40 @@ def _mid(*pts: np.ndarray) -> np.ndarray:
     return sum(pts) / len(pts)
 
 
+def _axes_frame(exact: int, hint: int, v: np.ndarray, v_hint: np.ndarray) -> np.ndarray:
+    """Rotation (...,3,3) whose axis ``exact`` (0 x, 1 y, 2 z) is v and whose axis ``hint`` is
+    v_hint orthogonalised against it; the third axis completes a right-handed frame."""
+    third = 3 - exact - hint
+    e = _unit(v)
+    axes = [None, None, None]
+    axes[exact] = e
+    if (hint - exact) % 3 == 1:  # hint follows exact cyclically: third = exact x hint
+        axes[third] = _unit(np.cross(e, v_hint))
+        axes[hint] = np.cross(axes[third], e)
+    else:
+        axes[third] = _unit(np.cross(v_hint, e))
+        axes[hint] = np.cross(e, axes[third])
+    return np.stack(axes, axis=-1)
+
+
 def _frame_zx(z: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     """z exact, x from the hint (orthogonalised)."""
-    z = _unit(z)
-    y = _unit(np.cross(z, x_hint))
-    x = np.cross(y, z)
-    return np.stack([x, y, z], axis=-1)
+    return _axes_frame(2, 0, z, x_hint)
 
 
 def _frame_zy(z: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
     """z exact, y from the hint (orthogonalised)."""
-    z = _unit(z)
-    x = _unit(np.cross(y_hint, z))
-    y = np.cross(z, x)
-    return np.stack([x, y, z], axis=-1)
+    return _axes_frame(2, 1, z, y_hint)
 
 
 def _frame_yx(y: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     """y exact, x from the hint (orthogonalised)."""
-    y = _unit(y)
-    z = _unit(np.cross(x_hint, y))
-    x = np.cross(y, z)
-    return np.stack([x, y, z], axis=-1)
+    return _axes_frame(1, 0, y, x_hint)
 
 
 def _frame_xz(x: np.ndarray, z_hint: np.ndarray) -> np.ndarray:
     """x exact, z from the hint (orthogonalised)."""
-    x = _unit(x)
-    y = _unit(np.cross(z_hint, x))
-    z = np.cross(x, y)
-    return np.stack([x, y, z], axis=-1)
+    return _axes_frame(0, 2, x, z_hint)
 
 
 def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

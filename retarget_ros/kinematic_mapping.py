@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .filters import lowpass, orthonormalize
 from .footprint import FEET
 from .lower_body import (
     HumanLowerBody,
@@ -158,13 +159,6 @@ def _fill_nan(x: np.ndarray, name: str, source: str) -> np.ndarray:
     return out.reshape(x.shape)
 
 
-def _orthonormalize(R: np.ndarray) -> np.ndarray:
-    U, _, Vt = np.linalg.svd(R)
-    D = np.ones((len(R), 3))
-    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
-    return np.einsum("tij,tj,tjk->tik", U, D, Vt)
-
-
 def extract_actor(landmarks, source: str = "") -> tuple[HumanLowerBody, HumanUpperBody, float]:
     """Actor lower/upper-body arrays from a HumanLandmarks-like object (positions, rotations, rate_hz)."""
     P, Rm = landmarks.positions, landmarks.rotations
@@ -180,7 +174,7 @@ def extract_actor(landmarks, source: str = "") -> tuple[HumanLowerBody, HumanUpp
             if required:
                 raise InputError(f"rotation '{name}' not provided by the human model (have: {', '.join(sorted(Rm))})", source)
             return None
-        return _orthonormalize(_fill_nan(Rm[name], name, source))
+        return orthonormalize(_fill_nan(Rm[name], name, source))
 
     sole, foot_R = {}, {}
     for f in FEET:
@@ -214,20 +208,13 @@ def extract_actor(landmarks, source: str = "") -> tuple[HumanLowerBody, HumanUpp
 
 
 def _lowpass(x: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
-    from scipy.signal import butter, filtfilt
-
-    if x is None or len(x) < 16 or cutoff >= 0.45 * rate:
-        return x
-    b, a = butter(2, cutoff / (0.5 * rate))
-    flat = x.reshape(len(x), -1)
-    out = filtfilt(b, a, flat, axis=0, padlen=min(3 * max(len(a), len(b)), len(x) - 1))
-    return out.reshape(x.shape)
+    return None if x is None else lowpass(x, rate, cutoff)
 
 
 def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
     if R is None:
         return None
-    return _orthonormalize(_lowpass(R, rate, cutoff))
+    return orthonormalize(_lowpass(R, rate, cutoff))
 
 
 def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, P, Rr):
@@ -262,7 +249,7 @@ def _resample_rot(R: np.ndarray | None, t_old: np.ndarray, t_new: np.ndarray) ->
     to second order for the small frame-to-frame rotations of mocap; vectorised, fast)."""
     if R is None:
         return None
-    return _orthonormalize(_resample_pos(R, t_old, t_new))
+    return orthonormalize(_resample_pos(R, t_old, t_new))
 
 
 def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):

@@ -98,6 +98,7 @@ from .chain_batch import (
     skew,
     solve_pose,
 )
+from .filters import lowpass, orthonormalize
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
 
@@ -842,7 +843,7 @@ def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R
         pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
         if np.any(need > 1e-6):  # the low-pass must not undo the lowering the reach needs
             pel[:, 2] = np.minimum(pel[:, 2], pelvis_scaled[:, 2] - need)
-        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+        pelvis_R = orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
     return pel, pelvis_R, need
 
 
@@ -856,7 +857,7 @@ def _planned_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.n
     pel = pelvis_scaled.copy()
     if o.pre_smooth_pelvis_hz:
         pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
-        pelvis_R = _orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+        pelvis_R = orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
     z0 = robot.pelvis_height_initial
     band = height_band(robot, pel[:, :2], pelvis_R, foot_pos, foot_R, stance, (0.3 * z0, 1.15 * z0),
                        knee_margin=o.knee_margin, ankle_margin=o.ankle_margin)
@@ -868,23 +869,8 @@ def _planned_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.n
 
 
 def _lowpass(x: np.ndarray, rate: float, cutoff: float) -> np.ndarray:
-    """Zero-phase 2nd-order Butterworth low-pass along axis 0 (returned as is if too short)."""
-    from scipy.signal import butter, filtfilt
-
-    x = np.asarray(x, float)
-    if len(x) < 16 or cutoff >= 0.45 * rate:
-        return x.copy()
-    b, a = butter(2, cutoff / (0.5 * rate))
-    flat = x.reshape(len(x), -1)
-    out = filtfilt(b, a, flat, axis=0, padtype="odd", padlen=min(int(rate / cutoff), len(x) - 1))
-    return out.reshape(x.shape)
-
-
-def _orthonormalize(R: np.ndarray) -> np.ndarray:
-    U, _, Vt = np.linalg.svd(R)
-    D = np.ones((len(R), 3))
-    D[:, 2] = np.sign(np.linalg.det(U @ Vt))
-    return np.einsum("tij,tj,tjk->tik", U, D, Vt)
+    """The mappings' low-pass with an end extension of one cut-off period (filters.lowpass)."""
+    return lowpass(x, rate, cutoff, padlen=int(rate / cutoff))
 
 
 def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.ndarray], rate_hz: float,
@@ -904,7 +890,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
         return
     if o.smooth_pelvis_hz:
         pel = _lowpass(res.pelvis_pos, rate_hz, o.smooth_pelvis_hz)
-        Rp = _orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
+        Rp = orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
         new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
                                     restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
                for f in FEET}
@@ -917,7 +903,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
             w = np.clip(gaussian_filter1d(worse.astype(float), 0.05 * rate_hz, mode="nearest") * 3.0, 0.0, 1.0)
             w = np.maximum(w, worse)
             pel = (1 - w[:, None]) * pel + w[:, None] * res.pelvis_pos
-            Rp = _orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
+            Rp = orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
             new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
                                         restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
                    for f in FEET}

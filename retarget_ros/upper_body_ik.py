@@ -205,32 +205,27 @@ def map_upper_body(human: HumanUpperBody, robot: RobotModel, rate_hz: float,
         return lo, hi
 
     # ---- torso (relative to the pelvis) and head (relative to the torso)
-    R_pt = np.einsum("tji,tjk->tik", human.pelvis_R, human.torso_R)  # pelvis^T torso
+    def track_orientation(key: str, joint_names, frame: str, R_rel: np.ndarray) -> None:
+        """The chain's frame follows R_rel (T,3,3) times its zero-pose orientation, knot by knot."""
+        ch = robot.chain(joint_names, {key: frame}, key=key)
+        ch.fk(np.zeros(ch.n))
+        R_n = ch.pose(key)[1]
+        q = q0[ch.idx].copy()
+        out = np.empty((K, ch.n))
+        for k, t in enumerate(knots):
+            lo, hi = bounds(ch, q, k)
+            q = _orientation_solve(ch, key, R_rel[t] @ R_n, q, lo, hi, o.first_iterations if k == 0 else o.iterations,
+                                   o.damping)
+            out[k] = q
+        sol[key] = out
+        groups[key] = (ch, key)
+
     if len(robot.torso_joint_names):
-        ch = robot.chain(robot.torso_joint_names, {"torso": robot.torso_frame}, key="torso")
-        ch.fk(np.zeros(ch.n))
-        R_n = ch.pose("torso")[1]
-        q = q0[ch.idx].copy()
-        out = np.empty((K, ch.n))
-        for k, t in enumerate(knots):
-            lo, hi = bounds(ch, q, k)
-            q = _orientation_solve(ch, "torso", R_pt[t] @ R_n, q, lo, hi, o.first_iterations if k == 0 else o.iterations, o.damping)
-            out[k] = q
-        sol["torso"] = out
-        groups["torso"] = (ch, "torso")
+        track_orientation("torso", robot.torso_joint_names, robot.torso_frame,
+                          np.einsum("tji,tjk->tik", human.pelvis_R, human.torso_R))  # pelvis^T torso
     if len(robot.head_joint_names) and human.head_R is not None:
-        ch = robot.chain(robot.head_joint_names, {"head": robot.head_frame}, key="head")
-        ch.fk(np.zeros(ch.n))
-        R_n = ch.pose("head")[1]
-        R_th = np.einsum("tji,tjk->tik", human.torso_R, human.head_R)
-        q = q0[ch.idx].copy()
-        out = np.empty((K, ch.n))
-        for k, t in enumerate(knots):
-            lo, hi = bounds(ch, q, k)
-            q = _orientation_solve(ch, "head", R_th[t] @ R_n, q, lo, hi, o.first_iterations if k == 0 else o.iterations, o.damping)
-            out[k] = q
-        sol["head"] = out
-        groups["head"] = (ch, "head")
+        track_orientation("head", robot.head_joint_names, robot.head_frame,
+                          np.einsum("tji,tjk->tik", human.torso_R, human.head_R))
 
     # ---- arms in the torso frame
     RtT = np.transpose(human.torso_R, (0, 2, 1))
