@@ -1054,30 +1054,16 @@ def sway_motion(robot, duration_s: float = 10.0, rate_hz: float = 100.0, amplitu
     """Double support on the initial pose's feet, the upper body and pelvis still (kinematic
     input), the desired ZMP swaying along the line between the sole centres: offset from the
     midpoint = ``amplitude`` x half the foot distance x sin(2 pi f t), ramped in and out."""
-    from .footprint import DOUBLE, Footprint
+    from .synthetic_clips import fixed_feet_motion, ramped_sine
 
     T = round(duration_s * rate_hz)
     q0 = robot.q_initial()
-    pl, Rl = robot.sole_pose(q0, "left")
-    pr, Rr = robot.sole_pose(q0, "right")
-    t = np.arange(T) / rate_hz
-    ramp = np.clip(np.minimum(t, t[-1] - t) / max(ramp_s, 1e-9), 0.0, 1.0)
-    ramp = 0.5 - 0.5 * np.cos(np.pi * ramp)
-    s = amplitude * ramp * np.sin(2 * np.pi * frequency_hz * t)
+    pl, pr = robot.sole_pose(q0, "left")[0], robot.sole_pose(q0, "right")[0]
+    s = ramped_sine(np.arange(T) / rate_hz, amplitude, frequency_hz, ramp_s)
     mid = 0.5 * (pl[:2] + pr[:2])
-    half = 0.5 * (pl[:2] - pr[:2])
-    zmp = mid + s[:, None] * half
-    ql = Rotation.from_matrix(Rl).as_quat()
-    qr = Rotation.from_matrix(Rr).as_quat()
+    zmp = mid + s[:, None] * 0.5 * (pl[:2] - pr[:2])
     pelvis = np.tile(q0[:3], (T, 1))
     actor = pelvis.copy()
     actor[:, :2] += zmp - mid  # a plausible "scaled actor": pelvis over the ZMP
-    return RobotMotion(
-        robot=robot.name, rate_hz=rate_hz, joint_names=list(robot.joint_names), q_joints=np.tile(q0[7:], (T, 1)),
-        pelvis_position=pelvis, pelvis_quat=np.tile(q0[3:7], (T, 1)),
-        left_foot_position=np.tile(pl, (T, 1)), left_foot_quat=np.tile(ql, (T, 1)),
-        right_foot_position=np.tile(pr, (T, 1)), right_foot_quat=np.tile(qr, (T, 1)),
-        support=np.full(T, DOUBLE, np.int8), zmp_desired=ZmpTrajectory(zmp, rate_hz, "projection"),
-        footprints=[Footprint("left", 0, T - 1, pl, float(np.arctan2(Rl[1, 0], Rl[0, 0]))),
-                    Footprint("right", 0, T - 1, pr, float(np.arctan2(Rr[1, 0], Rr[0, 0])))],
-        actor_pelvis_scaled=actor, clip="synthetic-sway")
+    return fixed_feet_motion(robot, rate_hz, np.tile(q0[7:], (T, 1)), pelvis, zmp, "projection", "synthetic-sway",
+                             actor_pelvis_scaled=actor)

@@ -233,15 +233,12 @@ def synthetic_sway_motion(robot, duration_s: float = 4.0, rate_hz: float = 100.0
     along ``axis`` (1 = lateral) by ``amplitude`` m at ``frequency_hz`` (ramped in/out), legs by
     leg IK, upper body still; ``com`` from the model and ``zmp_desired`` from the cart-table
     relation p = c - z_c / g * c'' of that CoM."""
-    from .footprint import Footprint
     from .lower_body import leg_ik
+    from .synthetic_clips import fixed_feet_motion, ramped_sine
 
     T = int(round(duration_s * rate_hz))
     q0 = robot.q_initial()
-    t = np.arange(T) / rate_hz
-    ramp = np.clip(np.minimum(t, t[-1] - t) / max(ramp_s, 1e-9), 0.0, 1.0)
-    ramp = 0.5 - 0.5 * np.cos(np.pi * ramp)
-    s = amplitude * ramp * np.sin(2 * np.pi * frequency_hz * t)
+    s = ramped_sine(np.arange(T) / rate_hz, amplitude, frequency_hz, ramp_s)
     pl, Rl = robot.sole_pose(q0, "left")
     pr, Rr = robot.sole_pose(q0, "right")
     pelvis = np.tile(q0[:3], (T, 1))
@@ -256,16 +253,7 @@ def synthetic_sway_motion(robot, duration_s: float = 4.0, rate_hz: float = 100.0
     com = np.array([robot.com(np.concatenate([pelvis[k], q0[3:7], qj[k]])) for k in range(T)])
     dd = np.gradient(np.gradient(com[:, :2], 1 / rate_hz, axis=0), 1 / rate_hz, axis=0)
     zmp = com[:, :2] - com[:, 2:3] / GRAVITY * dd
-    ql, qr = matrix_to_quat(Rl), matrix_to_quat(Rr)
-    return RobotMotion(
-        robot=robot.name, rate_hz=rate_hz, joint_names=list(robot.joint_names), q_joints=qj,
-        pelvis_position=pelvis, pelvis_quat=np.tile(q0[3:7], (T, 1)),
-        left_foot_position=np.tile(pl, (T, 1)), left_foot_quat=np.tile(ql, (T, 1)),
-        right_foot_position=np.tile(pr, (T, 1)), right_foot_quat=np.tile(qr, (T, 1)),
-        support=np.full(T, DOUBLE, np.int8), zmp_desired=ZmpTrajectory(zmp, rate_hz, "multibody"),
-        footprints=[Footprint("left", 0, T - 1, pl, float(np.arctan2(Rl[1, 0], Rl[0, 0]))),
-                    Footprint("right", 0, T - 1, pr, float(np.arctan2(Rr[1, 0], Rr[0, 0])))],
-        com=com, clip="synthetic-sway")
+    return fixed_feet_motion(robot, rate_hz, qj, pelvis, zmp, "multibody", "synthetic-sway", com=com)
 
 
 def synthetic_step_motion(robot, swing_foot: str = "right", lift: float = 0.03, landing_error: float = 0.0,

@@ -186,26 +186,16 @@ def test_arm_swing_pendulum_error_and_feedback(talos):
 def _stance_with_leg_out(robot, T=200):
     """Right single support, the left leg raised sideways and straight (at its knee limit), the
     desired ZMP on the right sole centre: the CoM must move over the right foot."""
-    from retarget_ros.footprint import Footprint
-    from retarget_ros.robot_motion import RobotMotion
-    from retarget_ros.zmp_trajectory import ZmpTrajectory
+    from retarget_ros.synthetic_clips import fixed_feet_motion
 
     q = robot.q_initial()
     ids = robot.leg_joint_ids["left"]
     q[7 + ids] = 0.0
     q[7 + ids[1]] = 0.4  # G1 left hip roll: outward
-    pl, Rl = robot.sole_pose(q, "left")
-    pr, Rr = robot.sole_pose(q, "right")
-    quat = lambda R: Rotation.from_matrix(R).as_quat()
-    zmp = np.tile(pr[:2], (T, 1))
-    return RobotMotion(
-        robot=robot.name, rate_hz=RATE, joint_names=list(robot.joint_names), q_joints=np.tile(q[7:], (T, 1)),
-        pelvis_position=np.tile(q[:3], (T, 1)), pelvis_quat=np.tile(q[3:7], (T, 1)),
-        left_foot_position=np.tile(pl, (T, 1)), left_foot_quat=np.tile(quat(Rl), (T, 1)),
-        right_foot_position=np.tile(pr, (T, 1)), right_foot_quat=np.tile(quat(Rr), (T, 1)),
-        support=np.full(T, RIGHT, np.int8), zmp_desired=ZmpTrajectory(zmp, RATE, "projection"),
-        footprints=[Footprint("right", 0, T - 1, pr, float(np.arctan2(Rr[1, 0], Rr[0, 0])))],
-        actor_pelvis_scaled=np.tile(q[:3], (T, 1)), clip="synthetic-leg-out")
+    pr = robot.sole_pose(q, "right")[0]
+    return fixed_feet_motion(robot, RATE, np.tile(q[7:], (T, 1)), np.tile(q[:3], (T, 1)), np.tile(pr[:2], (T, 1)),
+                             "projection", "synthetic-leg-out", feet_q=q, support=RIGHT,
+                             actor_pelvis_scaled=np.tile(q[:3], (T, 1)))
 
 
 def test_swing_leg_rides_with_the_pelvis(g1):
