@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .balance import BalanceController
+from .balance.metrics import tracking_figures
 from .balance.orientation_pi import quat_xyzw_to_rpy
 from .footprint import DOUBLE, LEFT, RIGHT
 from .robot_motion import RobotMotion
@@ -194,12 +195,9 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
     sl = slice(0, k_done)
     margin = signed_margin(zmp_m[sl], foot_pos["left"][sl], foot_quat["left"][sl], foot_pos["right"][sl],
                            foot_quat["right"][sl], support[sl], robot.foot_length, robot.foot_width)
-    ok = np.isfinite(margin) & np.all(np.isfinite(zmp_m[sl]), axis=1)
-    inside = float(np.mean(margin[ok] >= 0.0)) if ok.any() else 0.0
-    min_margin = float(np.min(margin[ok])) if ok.any() else float("nan")
-    dz = np.linalg.norm(zmp_m[sl] - zmp_d[sl], axis=1)
-    zmp_rms = float(np.sqrt(np.mean(dz[ok] ** 2))) if ok.any() else float("nan")
-    joint_rms = float(np.sqrt(np.nanmean(q_err[sl] ** 2)))
+    fig = tracking_figures(zmp_m[sl], zmp_d[sl], margin, q_err[sl])
+    inside, min_margin = fig["zmp_in_support_fraction"], fig["zmp_min_margin_m"]
+    zmp_rms, joint_rms = fig["zmp_rms_error_m"], fig["joint_tracking_rms_rad"]
     pelvis_rms = float(np.sqrt(np.nanmean(np.sum((pel_m[sl] - pel_d[sl]) ** 2, axis=1))))
     pelvis_rp_rms = float(np.sqrt(np.nanmean(np.sum(rp_err[sl] ** 2, axis=1))))
     series = {"t": t_clip[sl], "zmp_measured": zmp_m[sl], "zmp_desired": zmp_d[sl], "pelvis_measured": pel_m[sl],

@@ -14,10 +14,12 @@ import threading
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from retarget_msgs.msg import BalanceDebug, ClipInfo, RobotMotion as RobotMotionMsg
+from retarget_msgs.msg import BalanceDebug, ClipInfo
+from retarget_msgs.msg import RobotMotion as RobotMotionMsg
 from sensor_msgs.msg import JointState
 
 from ..balance.controller import BalanceController, load_gains
+from ..balance.metrics import tracking_figures
 from ..config import resolve_named
 from ..robot_model import RobotModel
 from ..ros import robot_io
@@ -164,17 +166,14 @@ class BalanceControllerNode(Node):
     def _finish(self, meas) -> None:
         self.finished = True
         log = self.log
-        zm, zd = np.array(log["zmp_m"]).reshape(-1, 2), np.array(log["zmp_d"]).reshape(-1, 2)
-        margin = np.array(log["margin"])
-        ok = np.isfinite(margin) & np.isfinite(zm).all(axis=1)
-        err = np.linalg.norm(zm - zd, axis=1)
+        fig = tracking_figures(log["zmp_m"], log["zmp_d"], log["margin"], log["q_err"])
         metrics = {
             "fell": bool(meas.fallen), "fall_reason": meas.fall_reason,
-            "ticks": int(len(margin)), "control_rate_hz": self.rate,
-            "zmp_in_support_fraction": float(np.mean(margin[ok] >= 0)) if ok.any() else 0.0,
-            "measured_zmp_min_margin_m": float(margin[ok].min()) if ok.any() else float("nan"),
-            "zmp_rms_error_m": float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan"),
-            "joint_tracking_rms_rad": float(np.sqrt(np.nanmean(np.array(log["q_err"]) ** 2))) if log["q_err"] else float("nan"),
+            "ticks": len(log["margin"]), "control_rate_hz": self.rate,
+            "zmp_in_support_fraction": fig["zmp_in_support_fraction"],
+            "measured_zmp_min_margin_m": fig["zmp_min_margin_m"],
+            "zmp_rms_error_m": fig["zmp_rms_error_m"],
+            "joint_tracking_rms_rad": fig["joint_tracking_rms_rad"],
             "controllers": self.enabled,
         }
         self.metrics_pub.publish(metrics_message("performance", self.motion.clip, metrics))
