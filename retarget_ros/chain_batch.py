@@ -73,7 +73,7 @@ class BatchChain:
         self.n = chain.n
         self.q_lower = chain.q_lower
         self.q_upper = chain.q_upper
-        root = chain._root_inv  # universe -> chain root: every pose below is in the root frame
+        root = chain.root_from_universe  # universe -> chain root: every pose below is in the root frame
         self._R0 = root.rotation.copy()
         self._p0 = root.translation.copy()
         # per joint A, B, C and [placement translation | placement rotation @ axis] (3, 2): R_parent

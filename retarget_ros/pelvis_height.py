@@ -54,11 +54,9 @@ def leg_geometry(robot: RobotModel, foot: str) -> LegGeometry:
     ch = robot.leg_chain(foot)
     q0 = np.zeros(ch.n)
     ch.fk(q0)
-    data = ch.data
-    root = ch._root_inv
     hip = ch.position("hip")
-    knee = (root * data.oMi[4]).translation
-    ankle = (root * data.oMi[5]).translation
+    knee = ch.joint_origin(3)
+    ankle = ch.joint_origin(4)
     sole_p, sole_R = ch.pose("sole")
     # sign of the ankle pitch that lifts the toe (= shank leaning forward over a flat foot)
     q1 = q0.copy()

@@ -203,6 +203,15 @@ class KinematicChain:
             return o.copy()
         return self._R_root_T @ o + self._root_inv.translation
 
+    @property
+    def root_from_universe(self) -> pin.SE3:
+        """The constant transform from the chain model's universe to its root frame."""
+        return self._root_inv
+
+    def joint_origin(self, i: int) -> np.ndarray:
+        """Root-frame position of the origin of chain joint ``i`` (0-based, after ``fk``)."""
+        return (self._root_inv * self.data.oMi[i + 1]).translation.copy()
+
     def jacobian(self, key: str) -> np.ndarray:
         """6 x n Jacobian [linear; angular] of a tracked frame, root-frame axes (after ``fk``)."""
         J = pin.getFrameJacobian(self.model, self.data, self.frame_ids[key], pin.LOCAL_WORLD_ALIGNED)
