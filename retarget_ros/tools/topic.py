@@ -260,6 +260,9 @@ def _endpoint_lines(info) -> list[str]:
             "QoS profile:"] + _qos_lines(info.qos_profile)
 
 
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # what rclpy reports for an endpoint whose node is not known yet
+
+
 @tool_handler
 def cmd_info(args: argparse.Namespace) -> int:
     topic = normalize_topic(args.topic)
@@ -271,9 +274,16 @@ def cmd_info(args: argparse.Namespace) -> int:
             raise InputError(f"topic {topic} not found within {args.timeout:g} s "
                              "(is its node running, on this domain id?)")
         ros.spin_for(args.spin_time)  # let the rest of the endpoints be discovered
+        # an endpoint is discovered before its node's name (the participant's graph information
+        # comes separately, later under load): wait for the names, within the timeout
+        while True:
+            pubs = ros.node.get_publishers_info_by_topic(topic)
+            subs = ros.node.get_subscriptions_info_by_topic(topic)
+            named = all(i.node_name != UNKNOWN_NODE_NAME for i in (*pubs, *subs))
+            if named or time.monotonic() - start >= args.timeout:
+                break
+            ros.spin_once(0.05)
         types = topic_types(ros.node, topic)
-        pubs = ros.node.get_publishers_info_by_topic(topic)
-        subs = ros.node.get_subscriptions_info_by_topic(topic)
     print(f"Type: {', '.join(types)}")
     print(f"Publisher count: {len(pubs)}")
     for info in pubs:
