@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 
 from ..errors import RetargetError
@@ -10,6 +11,11 @@ from ..ros_env import apply_ros_environment
 
 def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     apply_ros_environment()
+    # A Python-level SIGINT handler that only records the request, installed before rclpy.init so
+    # rclpy's handler chains to it: rclpy still shuts the context down (spin ends with
+    # ExternalShutdownException), but no KeyboardInterrupt can land later in the middle of close().
+    stop_requested = []
+    signal.signal(signal.SIGINT, lambda signum, frame: stop_requested.append(signum))
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
@@ -19,8 +25,14 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
         try:
             node = node_factory()
         except (RetargetError, ValueError, OSError) as exc:  # bad parameters or input: one line, no traceback
+            if stop_requested:
+                return 0
             print(f"error: {exc}", file=sys.stderr)
             return 2
+        except Exception:
+            if stop_requested:  # stopped while constructing: the shut-down context refuses new entities
+                return 0
+            raise
         executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
