@@ -102,6 +102,7 @@ class KinematicReport:
     pelvis_fix_max_rad: float = 0.0
     stance_slide_max_m: float = 0.0
     stance_height_max_m: float = 0.0
+    stance_tilt_max_rad: float = 0.0
     hand_error_mean_mm: float = 0.0
     hand_error_p95_mm: float = 0.0
     footprints: int = 0
@@ -121,6 +122,7 @@ class KinematicReport:
                 f"pelvis lowered {self.pelvis_lowered_frames} (max {1000 * self.pelvis_lowered_max_m:.0f} mm), "
                 f"moved {self.pelvis_fixed_frames} (max {1000 * self.pelvis_fix_max_m:.0f} mm, {self.pelvis_fix_max_rad:.2f} rad), "
                 f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
+                f"tilt {self.stance_tilt_max_rad:.2f} rad, "
                 f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
                 f"{self.footprints} footprints, DS {100 * self.double_support_fraction:.0f}%, "
                 f"{self.frames / t if t > 0 else float('nan'):.0f} frames/s")
@@ -370,24 +372,25 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
                          f"{1000 * low.squat_limited_max:.0f} mm above the scaled actor): the actor squats deeper than "
                          f"the robot's legs reach with the feet flat")
     if o.verify:
-        slide, height = stance_errors(robot, motion)
-        rep.stance_slide_max_m, rep.stance_height_max_m = slide, height
+        rep.stance_slide_max_m, rep.stance_height_max_m, rep.stance_tilt_max_rad = stance_errors(robot, motion)
     timing["verify"] = time.perf_counter() - t0
     rep.timing_s = timing
     return KinematicResult(motion, rep, sup, low, up, zmp_n, lower_h, upper_h, ZmpTrajectory(zxy, rate, "human"))
 
 
-def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float]:
-    """(max horizontal slide of a stance sole from its footprint, max |sole z| in stance), from
-    whole-body forward kinematics of the motion's joint angles and base."""
-    slide = height = 0.0
+def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float, float]:
+    """(max horizontal slide of a stance sole from its footprint, max |sole z| in stance, max tilt
+    of a stance sole from level in rad), from whole-body forward kinematics of the motion's joint
+    angles and base."""
+    slide = height = tilt = 0.0
     qf = motion.q_full_all()
     for fp in motion.footprints:
         for t in range(fp.start_frame, fp.end_frame + 1):
-            p, _ = robot.sole_pose(qf[t], fp.foot)
+            p, R = robot.sole_pose(qf[t], fp.foot)
             slide = max(slide, float(np.hypot(p[0] - fp.position[0], p[1] - fp.position[1])))
             height = max(height, abs(float(p[2] - fp.position[2])))
-    return slide, height
+            tilt = max(tilt, float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+    return slide, height, tilt
 
 
 def _main(argv=None) -> int:

@@ -72,6 +72,12 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   5.79 s (controllers off 5.66 s), planned ZMP RMS 330 -> 213 mm. Cost: FunctionalWalk's planned
   ZMP inside the support 66.6 -> 54.2 %, median error 9.6 -> 49 mm (RMS 1020 -> 832 mm; its fall
   time unchanged, 0.72 -> 0.71 s); the salsa unchanged (1.96 s). ``swing_rot_weight=None``: off.
+* ``stance_plant_rot_weight`` 0.05 m/rad: a stance step whose sole the legs miss by more than
+  1 mm is re-solved position first (:func:`plant_stance_feet`, after everything else), so the
+  sole tilts on its footprint instead of sliding off it. The salsa's wide, deep stances put the G1
+  ankle roll at its limit: stance slide 77 -> 1.5 mm, floor 51 -> 3.4 mm, largest stance tilt
+  0.49 -> 0.54 rad (Talos 91 -> 29 mm); the other clips' stances are reachable and unchanged.
+  Planned multibody ZMP inside, salsa: G1 57.0 -> 56.3 %, Talos 64.9 -> 69.8 %.
 * ``swing_lowers_pelvis`` False (was True): the reach lowering serves the stance legs only; a
   swing foot out of reach gives way instead of pulling the pelvis down (the salsa's kicks lowered
   it 14 cm). G1 planned multibody ZMP inside: modern dance 66.3 -> 69.7 %, FunctionalWalk
@@ -430,6 +436,7 @@ class LowerBodyOptions:
     min_pelvis_height_fraction: float | None = 0.8  # pelvis kept above this x the robot's initial pelvis height (smooth floor; None: off)
     min_pelvis_height_smooth_m: float = 0.02  # width of the smooth floor
     pelvis_fix_max_up_m: float | None = None  # cap on RAISING the pelvis in the fix (None: no cap); raising straightens the other knee
+    stance_plant_rot_weight: float | None = 0.05  # m/rad: stance steps the legs cannot meet are re-solved with this orientation weight (the sole tilts instead of sliding); None: off
     swing_rot_weight: float | None = 0.05  # m/rad: sole-orientation weight of the SWING leg IK (stance: ROT_WEIGHT 0.3; None: the same); see the module doc
     pelvis_fix_pad_s: float = 0.15  # the offset ramps in and out over this time around the frames that need it
     # ---- post-IK smoothing (not in the paper; see the module docstring). None/0: off
@@ -481,6 +488,7 @@ class LowerBodyResult:
     step_clamped_footprints: int = 0  # footprints moved closer to the other foot (max_step_lateral / max_step_forward)
     squat_limited_frames: int = 0  # frames whose pelvis was kept above min_pelvis_height_fraction (actor squats deeper)
     squat_limited_max: float = 0.0  # m: the largest such raise
+    stance_replanted_frames: int = 0  # stance frames re-solved position first (plant_stance_feet): the sole tilts there
 
 
 def _wrap(a):
@@ -805,7 +813,38 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                         break
         if o.smooth_pelvis_hz or o.smooth_swing_hz:
             smooth_legs(robot, res, stance, rate_hz, o)
+        if o.stance_plant_rot_weight is not None:
+            res.stance_replanted_frames = plant_stance_feet(robot, res, fp_idx, o.stance_plant_rot_weight)
     return res
+
+
+def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], rot_weight: float,
+                      tol_pos: float = 1e-3) -> int:
+    """In place: every stance step (footprint) with a frame whose sole the leg misses by more than
+    ``tol_pos`` is re-solved with orientation weight ``rot_weight`` (m/rad), seeded from its angles;
+    a frame keeps the new angles where its sole position error drops. Wide, deep salsa stances put
+    the G1 ankle roll at its limit (+-0.26 rad): with the default weight the foot slid 77 mm, with
+    this it stays on its footprint and tilts instead. The whole step is re-solved, not only its
+    missed frames, so its angles stay continuous (a reachable frame's solution does not depend on
+    the weight). Returns the number of frames changed."""
+    changed = 0
+    for f in FEET:
+        idx = fp_idx[f]
+        missed = (idx >= 0) & (res.leg_position_error[f] > tol_pos)
+        steps = np.unique(idx[missed])
+        if not len(steps):
+            continue
+        ts = np.flatnonzero(np.isin(idx, steps))
+        chain = robot.leg_chain(f)
+        p_t, R_t = _sole_targets(res.pelvis_pos[ts], res.pelvis_R[ts], res.foot_pos[f][ts], res.foot_R[f][ts])
+        q, ep, er = _pose_ik_frames(chain, p_t, R_t, res.leg_q[f][ts], 1e-4, 1e-3, 30, rot_weight)
+        better = ep < res.leg_position_error[f][ts] - 1e-5
+        keep = ts[better]
+        res.leg_q[f][keep] = q[better]
+        res.leg_position_error[f][keep], res.leg_rotation_error[f][keep] = ep[better], er[better]
+        res.unreachable[f][keep] = ~((ep[better] < 1e-3) & (er[better] < 1e-2))
+        changed += len(keep)
+    return changed
 
 
 def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,

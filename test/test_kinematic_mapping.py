@@ -588,3 +588,30 @@ def test_pelvis_descent_limited_and_reported():
     assert res.lower.pelvis_scaled[:, 2].min() > off.lower.pelvis_scaled[:, 2].min() + 0.05
     assert res.lower.pelvis_scaled[:, 2].min() > floor - 1e-9
     assert off.lower.squat_limited_frames == 0
+
+
+def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
+    """The salsa's wide, deep stances (5.3-7.7 s) put the G1 ankle roll at its limit: the legs
+    cannot hold the soles flat on their footprints. Re-solved position first (plant_stance_feet)
+    the soles stay on their footprints and tilt; without that pass they slide."""
+    from dataclasses import replace
+
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    if "salsa" not in real_landmarks:
+        pytest.skip("salsa missing")
+    motion = load_motion(real_data_dir() / CLIPS["salsa"][0])
+    lm = HumanLandmarks.from_motion(motion).slice(540, 1000)
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
+    robot = RobotModel.load("g1")
+    planted = map_kinematic(lm, robot, zmp, KinematicOptions(clip="salsa-lunges"))
+    opts = KinematicOptions(clip="salsa-lunges")
+    opts = replace(opts, lower=replace(opts.lower, stance_plant_rot_weight=None))
+    sliding = map_kinematic(lm, robot, zmp, opts)
+    print(f"planted: {planted.report.summary()}\nsliding: {sliding.report.summary()}")
+    assert planted.lower.stance_replanted_frames > 0
+    assert sliding.report.stance_slide_max_m > 0.02  # the stance is really out of the flat-foot workspace
+    assert planted.report.stance_slide_max_m < 0.005 and planted.report.stance_height_max_m < 0.005
+    assert planted.report.stance_tilt_max_rad > sliding.report.stance_tilt_max_rad - 1e-6
+    assert planted.report.position_limit_violations == 0
