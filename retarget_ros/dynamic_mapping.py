@@ -64,6 +64,15 @@ its sole moves with the pelvis shift (faded in/out over ``swing_ride_ramp_s`` at
 touch-down), so a kicked, straight swing leg cannot hold the pelvis back. Planned ZMP inside on the
 full modern dance (G1) 66 % -> 87 %, but in MuJoCo worse (Talos falls at 2.0 s instead of 5.9 s;
 G1 walk and salsa plans worse), so it is an option.
+``swing_rides_at_limits`` (on): the same only where the swing leg of the input has a joint within
+0.02 rad of a limit (widened and faded over ``swing_ride_ramp_s``): held at a limit the leg cannot
+follow its sole target anyway, and with a straight knee or an ankle at its stop it held the
+pelvis back (CMU modern dance, 7.0-8.3 s: right single support, the left leg extended, CoM 12 cm
+from the pendulum target with the stance leg far from its limits). Planned multibody ZMP inside
+(bench_real_clips): G1 default clip 98.0 -> 99.0 %, modern 69.9 -> 91.9 %, walk 80.7 -> 85.1 %,
+salsa 56.3 -> 55.0 %; Talos default 95.4 -> 99.4 %, modern 81.2 -> 94.8 %, walk 89.8 -> 93.7 %,
+salsa 69.8 -> 67.1 %; MuJoCo fall times within 0.05 s; pelvis RMS to the scaled actor grows
+(G1 modern 31 -> 58 mm, still below Nakaoka's 67 mm).
 
 Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
 ``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
@@ -134,6 +143,7 @@ class DynamicOptions:
     zdd_min_fraction_g: float = 0.8  # CoM z'' is clipped to >= -0.8 g for the pendulum (Eq. 7 singular at -g)
     swing_rides_pelvis: bool = False  # swing legs keep their angles (soles move with the pelvis shift) instead of holding the pelvis back (not in the paper; off: measured worse in MuJoCo, see the module doc)
     swing_ride_ramp_s: float = 0.1  # ... fading in after lift-off and out before touch-down over this time
+    swing_rides_at_limits: bool = True  # ... only where the swing leg of the input has a joint at a limit (held at a limit it cannot follow the pelvis anyway)
     batched_kinematics: bool = True  # legs evaluated for all frames at once (False: pinocchio frame by frame, the reference)
     reach_relief_rounds: int = 3  # rounds lowering the pelvis where the legs cannot reach the CoM (0: off; see map_dynamic)
     reach_relief_max_m: float = 0.10  # total lowering cap
@@ -611,6 +621,17 @@ def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np
     return out
 
 
+def _near_limits(q_leg: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_hz: float, ramp_s: float,
+                 tol: float = 0.02) -> np.ndarray:
+    """(T,) in [0, 1]: 1 where a joint of the leg is within ``tol`` rad of a limit, widened and
+    faded over ``ramp_s`` (a smooth weight, not a per-frame switch)."""
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+    at = ((q_leg <= lo + tol) | (q_leg >= hi - tol)).any(axis=1).astype(float)
+    n = max(1, int(round(ramp_s * rate_hz)))
+    return np.clip(gaussian_filter1d(maximum_filter1d(at, 2 * n + 1), 0.5 * n, mode="nearest"), 0.0, 1.0)
+
+
 def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c, all_leg_q, lo, hi, opt,
                      riding=None):
     """One batched Newton step of the embedded-motion kinematic resolution (module doc, step 3),
@@ -820,8 +841,11 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     hi = np.concatenate([robot.q_upper[robot.leg_joint_ids[s]] for s in ("left", "right")])
     all_leg_q = np.concatenate(leg_q)
     riding = None
-    if opt.swing_rides_pelvis:
+    if opt.swing_rides_pelvis or opt.swing_rides_at_limits:
         riding = _swing_riding(np.asarray(motion.support), rate, opt.swing_ride_ramp_s)
+        if opt.swing_rides_at_limits and not opt.swing_rides_pelvis:
+            riding = [w * _near_limits(q[:, leg_q[k]], lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6], rate,
+                                        opt.swing_ride_ramp_s) for k, w in enumerate(riding)]
     timings["setup"] += time.perf_counter() - t_start
 
     p_in = p_des.copy()

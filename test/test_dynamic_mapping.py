@@ -183,27 +183,34 @@ def test_arm_swing_pendulum_error_and_feedback(talos):
     assert fb.zmp_in_support_fraction >= 0.99
 
 
-def _stance_with_leg_out(robot, T=200):
-    """Right single support, the left leg raised sideways and straight (at its knee limit), the
-    desired ZMP on the right sole centre: the CoM must move over the right foot."""
+def _stance_with_leg_out(robot, T=200, bent=False):
+    """Right single support, the left leg raised sideways and straight (at its knee limit; ``bent``:
+    knee and ankle well inside their limits), the desired ZMP on the right sole centre: the CoM
+    must move over the right foot."""
     from retarget_ros.synthetic_clips import fixed_feet_motion
 
     q = robot.q_initial()
     ids = robot.leg_joint_ids["left"]
     q[7 + ids] = 0.0
+    q[7 + ids[3]] = robot.q_lower[ids[3]]  # knee straight, at its limit
     q[7 + ids[1]] = 0.4  # G1 left hip roll: outward
+    if bent:
+        q[7 + ids[0]], q[7 + ids[1]], q[7 + ids[3]], q[7 + ids[4]] = -0.6, 0.15, 1.2, -0.6
     pr = robot.sole_pose(q, "right")[0]
     return fixed_feet_motion(robot, RATE, np.tile(q[7:], (T, 1)), np.tile(q[:3], (T, 1)), np.tile(pr[:2], (T, 1)),
                              "projection", "synthetic-leg-out", feet_q=q, support=RIGHT,
                              actor_pelvis_scaled=np.tile(q[:3], (T, 1)))
 
 
-def test_swing_leg_rides_with_the_pelvis(g1):
-    """A straight swing leg must not hold the pelvis back (swing_rides_pelvis): with it the CoM
-    reaches the stance foot and the planned ZMP is inside; held at its sole target it cannot."""
+@pytest.mark.parametrize("rule", ["swing_rides_pelvis", "swing_rides_at_limits"])
+def test_swing_leg_rides_with_the_pelvis(g1, rule):
+    """A straight swing leg must not hold the pelvis back (every swing leg with swing_rides_pelvis,
+    one at a joint limit with swing_rides_at_limits, the default): with it the CoM reaches the
+    stance foot and the planned ZMP is inside; held at its sole target it cannot."""
     motion = _stance_with_leg_out(g1)
-    ride = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, swing_rides_pelvis=True))
-    held = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, swing_rides_pelvis=False))
+    base = dict(zmp_feedback=False, reach_relief_rounds=0, swing_rides_pelvis=False, swing_rides_at_limits=False)
+    ride = map_dynamic(motion, g1, DynamicOptions(**{**base, rule: True}))
+    held = map_dynamic(motion, g1, DynamicOptions(**base))
     print("ride:", ride.summary(), "| held:", held.summary())
     T = motion.frame_count
     assert ride.com_unreached_frames == 0 and ride.zmp_in_support_fraction >= 0.99
@@ -215,6 +222,20 @@ def test_swing_leg_rides_with_the_pelvis(g1):
     qf = ride.motion.q_full_all()
     p_stance = np.array([g1.sole_pose(qf[t], "right")[0] for t in range(0, T, 20)])
     assert np.max(np.abs(p_stance - motion.right_foot_position[0])) < 1e-3  # the stance sole stays put
+
+
+def test_swing_leg_inside_its_limits_keeps_its_sole(g1):
+    """swing_rides_at_limits (default): a swing leg whose joints are inside their limits follows
+    its sole target while the pelvis moves the CoM over the stance foot."""
+    motion = _stance_with_leg_out(g1, bent=True)
+    res = map_dynamic(motion, g1, DynamicOptions(zmp_feedback=False, reach_relief_rounds=0))
+    print(res.summary())
+    assert res.com_unreached_frames == 0 and res.zmp_in_support_fraction >= 0.99
+    moved = np.linalg.norm(res.motion.pelvis_position[:, :2] - motion.pelvis_position[:, :2], axis=1)
+    assert moved.max() > 0.01  # the pelvis did move
+    qf = res.motion.q_full_all()
+    p_swing = np.array([g1.sole_pose(qf[t], "left")[0] for t in range(0, motion.frame_count, 20)])
+    assert np.max(np.abs(p_swing - motion.left_foot_position[0])) < 2e-3  # the swing sole did not ride along
 
 
 def test_non_convergence_is_a_status(g1):

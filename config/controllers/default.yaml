@@ -26,7 +26,8 @@
       orientation:
         kP: [0.3, 0.3]
         kI: [2.0, 2.0]          # 1/s
-        max_integral: 0.1       # rad s (anti-windup clamp)
+        max_integral: 0.03      # rad s (anti-windup clamp; 0.1 wound up after a 20 N lateral push on the
+                                #   dance: 1.5 s leaning, then an overshoot and a fall; push grid 29 -> 30 of 32)
         max_correction: 0.15    # rad
       # Foot landing impedance (Park 2001): M z'' + B z' + K z = F_meas - F_des
       foot_impedance:

@@ -25,6 +25,9 @@ With every controller disabled the command is the motion's own joint angles (ope
 
 from __future__ import annotations
 
+import copy
+import functools
+
 import numpy as np
 
 from ..config import merged
@@ -44,27 +47,26 @@ FEET = ("left", "right")
 GRAVITY = 9.81
 CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")
 
-DEFAULT_GAINS: dict = {
-    "pelvis_zmp": {"kp": [2.0, 2.0], "kq": [4.0, 4.0], "zmp_sign": 1.0, "zmp_filter_tau": 0.1,
-                   "max_offset": 0.05, "max_speed": 0.3, "edge_margin": 0.0,
-                   "edge_action": "freeze"},
-    "orientation": {"kP": [0.3, 0.3], "kI": [2.0, 2.0], "max_integral": 0.1, "max_correction": 0.15},
-    "foot_impedance": {"mass": 10.0, "damping": 1500.0, "stiffness": 30000.0, "max_offset": 0.02,
-                       "rotational": False, "rot_inertia": 0.5, "rot_damping": 30.0, "rot_stiffness": 300.0,
-                       "max_angle": 0.1, "landing_window_s": 0.3},
-    "ik_iterations": 3,
-    "pelvis_source": "kinematic",
-    "contact_threshold_N": 5.0,
-}
+@functools.lru_cache(maxsize=1)
+def _default_gain_file() -> dict:
+    from ..config import config_dir, load_ros_params
+
+    return load_ros_params(config_dir() / "controllers" / "default.yaml").get("balance", {})
+
+
+def default_gains() -> dict:
+    """The gains of config/controllers/default.yaml: their one home (library, nodes and tests)."""
+    return copy.deepcopy(_default_gain_file())
 
 
 def load_gains(path=None, node_name: str | None = None) -> dict:
-    """Gains from a ROS param file (``/**: ros__parameters: balance: {...}``; default
-    config/controllers/default.yaml) merged over DEFAULT_GAINS. Also returns ``enabled``."""
-    from ..config import config_dir, load_ros_params
+    """Gains from a ROS param file (``/**: ros__parameters: balance: {...}``) merged over the
+    defaults (config/controllers/default.yaml; ``path`` None: those). Also returns ``enabled``."""
+    if path is None:
+        return default_gains()
+    from ..config import load_ros_params
 
-    p = load_ros_params(path or (config_dir() / "controllers" / "default.yaml"), node_name)
-    return merged(DEFAULT_GAINS, p.get("balance", {}))
+    return merged(default_gains(), load_ros_params(path, node_name).get("balance", {}))
 
 
 def _R(q) -> np.ndarray:
@@ -90,7 +92,7 @@ class DesiredFrame:
 class BalanceController:
     """``BalanceController(robot, motion, gains=None, enabled=None)``.
 
-    ``gains``: dict like DEFAULT_GAINS (partial dicts merge over the defaults; may contain an
+    ``gains``: dict like default_gains() (partial dicts merge over the defaults; may contain an
     ``enabled`` map too). ``enabled``: {'pelvis_zmp': bool, 'orientation': bool,
     'foot_impedance': bool} (default all True).
     """
@@ -98,7 +100,7 @@ class BalanceController:
     def __init__(self, robot, motion, gains: dict | None = None, enabled: dict | None = None):
         self.robot = robot
         self.motion = motion
-        self.gains = merged(DEFAULT_GAINS, gains)
+        self.gains = merged(default_gains(), gains)
         en = {c: True for c in CONTROLLERS}
         en.update(self.gains.get("enabled", {}) or {})
         en.update(enabled or {})
