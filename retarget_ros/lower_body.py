@@ -140,10 +140,7 @@ def _pose_error(bc, fid: int, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray) -
     M = pin.updateFramePlacement(bc.model, bc.data, fid)
     if bc.root is not None:
         M = bc.root * M
-    e = np.empty(6)
-    e[:3] = p_t - M.translation
-    e[3:] = pin.log3(R_t @ M.rotation.T)
-    return e
+    return np.concatenate((p_t - M.translation, pin.log3(R_t @ M.rotation.T)))
 
 
 def _frame_jacobian(bc, fid: int, q: np.ndarray) -> np.ndarray:
@@ -159,23 +156,28 @@ def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndar
     projected on the joint limits. A step that does not lower the weighted error is rejected and
     the damping raised, so unreachable targets end at the nearest reachable pose near the start
     instead of wandering to far-away configurations. (chain_batch.solve_pose: the same for many
-    frames at once.) Written for speed, straight on pinocchio: it is the sequential path's kernel."""
+    frames at once.) Written for speed, straight on pinocchio: it is the sequential path's kernel
+    (a few microseconds of numpy call overhead per line and trial is most of its cost). The
+    chain's own cached forward kinematics are left alone (its users call ``chain.fk``)."""
     bc = batch_chain(chain)
     fid = bc.frame_ids[key]
     q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
-    damp = damping * np.eye(chain.n)
     eye = np.eye(chain.n)
+    damp = damping * eye
     rw = ROT_WEIGHT if rot_weight is None else float(rot_weight)
     w = np.array([1.0, 1.0, 1.0, rw, rw, rw])
+    w_col = w[:, None]
+    tol_p2, tol_r2 = tol_pos * tol_pos, tol_rot * tol_rot
     e = _pose_error(bc, fid, p_t, R_t, q)
     we = w * e
     cost = float(we @ we)
     lam = 1e-4
     it = 0
     for it in range(max_iter):
-        if e[:3] @ e[:3] < tol_pos * tol_pos and e[3:] @ e[3:] < tol_rot * tol_rot:
+        e_p, e_r = e[:3], e[3:]
+        if e_p @ e_p < tol_p2 and e_r @ e_r < tol_r2:
             break
-        J = _frame_jacobian(bc, fid, q) * w[:, None]
+        J = _frame_jacobian(bc, fid, q) * w_col
         JtJ = J.T @ J + damp
         g = J.T @ we
         accepted = False
@@ -197,7 +199,6 @@ def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndar
             lam *= 10.0
         if not accepted or improved < 1e-12:
             break
-    chain.fk(q)
     ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
     return q, ep, er, it
 
