@@ -125,13 +125,34 @@ def pendulum_coefficient(z: np.ndarray, zdd: np.ndarray, rate_hz: float, g: floa
 
 
 def solve_com(zmp_xy, com_z, rate_hz: float, com_z_ddot=None, padding_s: float = 3.0,
-              g: float = GRAVITY) -> ComSolution:
+              g: float = GRAVITY, start_xy=None, end_xy=None) -> ComSolution:
     """CoM x, y (T, 2) whose pendulum ZMP (Eq. 7, Eq. 8 differences) is ``zmp_xy``; O(n).
 
     ``com_z`` (T,) is the CoM height over the clip; ``com_z_ddot`` its acceleration (default: the
-    second difference of the padded height). Boundary: steady at both padded ends (c = p).
+    second difference of the padded height). Boundary: steady at both padded ends (c = p), the
+    paper's. ``start_xy`` / ``end_xy`` (2,) (not in the paper): that end is pinned instead, c at the
+    clip's first / last frame given and no padding there (a clip that starts or ends in motion --
+    trimmed mid-walk or mid-step -- has no steady end: held steady, the pendulum asks the CoM to
+    be far from where the motion has it, and the first or last frames cannot follow).
     """
     pp, zp, zdd, pad = _prepare(zmp_xy, com_z, rate_hz, com_z_ddot, padding_s, g)
+    N = pp.shape[0]
+    lo = pad if start_xy is not None else 0  # a pinned end has no padding
+    hi = N - pad if end_xy is not None else N
+    pp, zp, zdd = pp[lo:hi].copy(), zp[lo:hi], zdd[lo:hi]
+    if start_xy is not None:
+        pp[0] = np.asarray(start_xy, float)[:2]  # boundary row: c_0 = the pinned point
+    if end_xy is not None:
+        pp[-1] = np.asarray(end_xy, float)[:2]
+    c = _boundary_value_solve(pp, zp, zdd, rate_hz, g)
+    first = pad - lo
+    T = N - 2 * pad
+    return ComSolution(c[first:first + T], np.asarray(com_z, float).reshape(-1).copy(), rate_hz, first, c, pp, zp, zdd)
+
+
+def _boundary_value_solve(pp, zp, zdd, rate_hz: float, g: float) -> np.ndarray:
+    """The tridiagonal system of the module doc; its first and last rows read c = pp (the
+    boundary values)."""
     N = pp.shape[0]
     a = pendulum_coefficient(zp, zdd, rate_hz, g)
     ab = np.zeros((3, N))
@@ -139,8 +160,7 @@ def solve_com(zmp_xy, com_z, rate_hz: float, com_z_ddot=None, padding_s: float =
     ab[1, :] = 1.0 + 2.0 * a
     ab[2, :-2] = -a[1:-1]  # sub-diagonal: row i, column i-1
     ab[1, 0] = ab[1, -1] = 1.0  # boundary rows: c_0 = p_0, c_N-1 = p_N-1
-    c = solve_banded((1, 1), ab, pp, overwrite_ab=True, check_finite=False)
-    return ComSolution(c[pad:N - pad], np.asarray(com_z, float).reshape(-1).copy(), rate_hz, pad, c, pp, zp, zdd)
+    return solve_banded((1, 1), ab, pp, overwrite_ab=True, check_finite=False)
 
 
 def solve_com_recursive(zmp_xy, com_z, rate_hz: float, com_z_ddot=None, padding_s: float = 3.0,

@@ -74,6 +74,14 @@ salsa 56.3 -> 55.0 %; Talos default 95.4 -> 99.4 %, modern 81.2 -> 94.8 %, walk 
 salsa 69.8 -> 67.1 %; MuJoCo fall times within 0.05 s; pelvis RMS to the scaled actor grows
 (G1 modern 31 -> 58 mm, still below Nakaoka's 67 mm).
 
+Moving ends (``pin_moving_ends``, on; not in the paper): an end of the clip where the input CoM
+moves faster than ``moving_end_speed`` (a clip trimmed mid-walk or mid-step) is pinned to the
+input CoM in the CoM boundary-value problem instead of padded steady (com_solver.solve_com
+``start_xy`` / ``end_xy``). Held steady, FunctionalWalk (entered at 1.1 m/s) asked the CoM to start
+at rest: the first frames' CoM was unreachable and the pelvis started at 2.9 m/s. Pinned: pelvis
+RMS to the scaled actor G1 81 -> 36 mm, Talos 88 -> 44 mm; planned ZMP inside Talos 93.7 -> 97.8 %,
+G1 85.1 -> 84.4 %; salsa G1 performed 1.47 -> 1.97 s (bench_real_clips).
+
 Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
 ``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
 
@@ -116,6 +124,8 @@ ZMP_METHODS = ("projection", "nakaoka")
 class DynamicOptions:
     zmp_method: str = "projection"  # 'projection' (paper: motion.zmp_desired) | 'nakaoka' (baseline)
     padding_s: float = 3.0  # steady padding at both ends for the CoM BVP
+    pin_moving_ends: bool = True  # an end whose input CoM moves faster than moving_end_speed is pinned to that CoM instead of padded steady (not in the paper; see the module doc)
+    moving_end_speed: float = 0.05  # m/s, over the first / last 0.05 s
     epsilon_m: float = 1e-4  # convergence: mean per-frame pelvis xy change in one iteration (m)
     max_iterations: int = 20
     newton_steps: int = 1  # Newton steps of the kinematic resolution per iteration
@@ -621,6 +631,15 @@ def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np
     return out
 
 
+def _moving_end_pins(com: np.ndarray, rate_hz: float, opt) -> tuple:
+    """(start, end) CoM xy pins for solve_com: the input CoM at an end where it moves faster than
+    ``opt.moving_end_speed`` (mean over 0.05 s), else None (steady padding)."""
+    k = min(max(1, int(round(0.05 * rate_hz))), len(com) - 1)
+    speed = [np.linalg.norm(com[k, :2] - com[0, :2]) * rate_hz / k,
+             np.linalg.norm(com[-1, :2] - com[-1 - k, :2]) * rate_hz / k]
+    return tuple(com[i, :2].copy() if v > opt.moving_end_speed else None for i, v in zip((0, -1), speed))
+
+
 def _near_limits(q_leg: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_hz: float, ramp_s: float,
                  tol: float = 0.02) -> np.ndarray:
     """(T,) in [0, 1]: 1 where a joint of the leg is within ``tol`` rad of a limit, widened and
@@ -848,6 +867,10 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                                         opt.swing_ride_ramp_s) for k, w in enumerate(riding)]
     timings["setup"] += time.perf_counter() - t_start
 
+    pins = _moving_end_pins(c_in, rate, opt) if opt.pin_moving_ends else (None, None)
+    for end, pin in zip(("start", "end"), pins):
+        if pin is not None:
+            messages.append(f"the clip {end}s in motion: the CoM there is pinned to the input's, not padded steady")
     p_in = p_des.copy()
     changes: list[float] = []
     status = "max_iterations"
@@ -879,7 +902,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                         if it == 1:
                             messages.append(f"CoM z'' below {floor:.1f} m/s^2 in {n_clip} frames (jerky kinematic "
                                             "motion): clipped there for the pendulum")
-                    sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity)
+                    sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity,
+                                    start_xy=pins[0], end_xy=pins[1])
                     com_des = sol.com
                     unreached.append(int(np.sum(np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > UNREACHED_M)))
                     if give_up is not None and it == give_up[0] and min(unreached[1:]) > give_up[1]:

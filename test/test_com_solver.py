@@ -102,3 +102,44 @@ def test_input_errors():
         solve_com(bad, z, RATE)
     with pytest.raises(InputError, match="above the ground"):
         solve_com(p, -z, RATE)
+
+
+@pytest.mark.parametrize("ends", ["start", "end", "both"])
+def test_pinned_ends_hold_the_given_com_and_eq7_inside(ends):
+    """A clip that starts or ends in motion: the CoM there is pinned (no steady padding at that
+    end) and Eq. 7 still holds at every interior frame."""
+    p, z = _clip(400, seed=4)
+    pin_a, pin_b = np.array([0.12, -0.03]), np.array([-0.05, 0.07])
+    kw = {"start_xy": pin_a if ends in ("start", "both") else None, "end_xy": pin_b if ends in ("end", "both") else None}
+    sol = solve_com(p, z, RATE, padding_s=3.0, **kw)
+    assert sol.com_xy.shape == (400, 2)
+    if kw["start_xy"] is not None:
+        assert np.allclose(sol.com_xy[0], pin_a) and sol.pad_frames == 0
+    else:
+        assert sol.pad_frames == 300 and np.allclose(sol.com_xy_padded[0], p[0])
+    if kw["end_xy"] is not None:
+        assert np.allclose(sol.com_xy[-1], pin_b)
+    assert np.max(eq7_residual(sol)) < 1e-9
+    steady = solve_com(p, z, RATE, padding_s=3.0)
+    assert np.max(np.abs(sol.com_xy - steady.com_xy)) > 0.01  # the pin really changes the solution
+
+
+def test_moving_start_is_pinned_in_the_dynamic_mapping():
+    """A motion whose CoM moves at frame 0 (a sway entered at full speed, like a clip trimmed
+    mid-motion): the dynamic mapping pins the CoM there to the input's, so the first frame keeps
+    its pelvis and the planned ZMP follows the desired one; held steady the pendulum asks for a CoM
+    at rest the motion does not have."""
+    from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic
+    from retarget_ros.perform import synthetic_sway_motion
+    from retarget_ros.robot_model import RobotModel
+
+    g1 = RobotModel.load("g1")
+    motion = synthetic_sway_motion(g1, duration_s=3.0, rate_hz=RATE, amplitude=0.03, ramp_s=0.0)
+    pinned = map_dynamic(motion, g1, DynamicOptions())
+    steady = map_dynamic(motion, g1, DynamicOptions(pin_moving_ends=False))
+    print(pinned.summary(), "|", steady.summary())
+    assert any("starts in motion" in m for m in pinned.messages)
+    assert not any("in motion" in m for m in steady.messages)
+    assert np.linalg.norm(pinned.motion.pelvis_position[0, :2] - motion.pelvis_position[0, :2]) < 1e-3
+    assert pinned.zmp_in_support_fraction >= 0.99 > steady.zmp_in_support_fraction
+    assert pinned.zmp_rms_error_m < 0.5 * steady.zmp_rms_error_m
