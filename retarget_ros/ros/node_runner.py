@@ -20,24 +20,32 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     rclpy.init(args=args if args is not None else sys.argv)
+    if stop_requested:  # stopped before rclpy's handler was in place: nothing will shut the context
+        rclpy.try_shutdown()
+        return 0
+
+    def stopping() -> bool:  # a stop arrived: the signal is recorded, or rclpy shut the context already
+        return bool(stop_requested) or not rclpy.ok()
+
     node = None
     try:
         try:
             node = node_factory()
         except (RetargetError, ValueError, OSError) as exc:  # bad parameters or input: one line, no traceback
-            if stop_requested:
+            if stopping():
                 return 0
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        except Exception:
-            if stop_requested:  # stopped while constructing: the shut-down context refuses new entities
-                return 0
-            raise
         executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # a stop while constructing or spinning: the shut-down context refuses new entities and
+        # wait sets (RCLError "context is not valid") -- a clean stop, not a crash
+        if not stopping():
+            raise
     finally:
         if node is not None:
             close = getattr(node, "close", None)
