@@ -22,7 +22,9 @@ from _bench import BAGS, ROOT, report  # noqa: E402
 
 from retarget_ros.config import real_data_dir  # noqa: E402
 
-OFF = {"pelvis_zmp": False, "orientation": False, "foot_impedance": False}
+from retarget_ros.balance import CONTROLLERS  # noqa: E402
+
+OFF = {c: False for c in CONTROLLERS}
 
 
 def clip_sources() -> dict:

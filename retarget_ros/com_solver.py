@@ -58,9 +58,9 @@ class ComSolution:
     com_xy: np.ndarray  # (T, 2)
     com_z: np.ndarray  # (T,)
     rate_hz: float
-    pad_frames: int
-    com_xy_padded: np.ndarray  # (T + 2*pad, 2)
-    zmp_padded: np.ndarray  # (T + 2*pad, 2)
+    pad_frames: int  # padding frames before the clip (0 when the start is pinned)
+    com_xy_padded: np.ndarray  # (T + padding, 2): 2*pad, fewer where an end is pinned
+    zmp_padded: np.ndarray  # (T + padding, 2); a pinned end's boundary row holds the pin
     z_padded: np.ndarray
     zdd_padded: np.ndarray
 

@@ -39,7 +39,7 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
         executor = MultiThreadedExecutor(executor_threads) if executor_threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # the SIGINT handler above means no KeyboardInterrupt
         pass
     except Exception:
         # a stop while constructing or spinning: the shut-down context refuses new entities and
