@@ -58,7 +58,7 @@ def cmd_graph(args) -> int:
         return 130
     finally:
         if probe is not None:
-            probe.close()
+            probe.close(destroy_participant=not graph.killed_nodes())
         codes = graph.stop()
         print("stopped: " + ", ".join(f"{n} ({_exit_text(c)})" for n, c in codes.items()), flush=True)
 
@@ -137,14 +137,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .tools.graph_probe import exit_if_abandoned
+
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
     except RetargetError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        code = 2
     except KeyboardInterrupt:
-        return 130
+        code = 130
+    exit_if_abandoned(code)  # a node was killed: see GraphProbe.close
+    return code
 
 
 if __name__ == "__main__":

@@ -143,6 +143,10 @@ class Graph:
                 self.failure = NodeDied(spec.name, code)
             self._event.notify_all()
 
+    def killed_nodes(self) -> list[str]:
+        """Nodes whose process has ended by a signal (killed or crashed, not a clean exit)."""
+        return [name for name, p in self.procs.items() if p.poll() is not None and p.returncode < 0]
+
     def pids(self) -> dict[str, int]:
         return {name: p.pid for name, p in self.procs.items()}
 

@@ -78,6 +78,7 @@ def test_killed_node_stops_graph_and_is_named(synthetic_bag, domain_id):
             graph.wait(timeout=30)
         assert info.value.name == "dynamic_mapping_service"
         assert "SIGKILL" in str(info.value)
+        assert graph.killed_nodes() == ["dynamic_mapping_service"]  # the orchestrator's probe is then abandoned
     finally:
         codes = graph.stop()
     assert codes["mocap_player"] == 0, "the survivor should stop cleanly on SIGINT"

@@ -7,6 +7,7 @@ import sys
 
 from ..errors import RetargetError
 from ..ros_env import apply_ros_environment
+from .executor_stop import stop_executor
 
 
 def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
@@ -27,7 +28,7 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     def stopping() -> bool:  # a stop arrived: the signal is recorded, or rclpy shut the context already
         return bool(stop_requested) or not rclpy.ok()
 
-    node = None
+    node = executor = None
     try:
         try:
             node = node_factory()
@@ -47,6 +48,8 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
         if not stopping():
             raise
     finally:
+        if executor is not None:
+            stop_executor(executor)  # no callback may still run when the node is destroyed
         if node is not None:
             close = getattr(node, "close", None)
             if close:

@@ -106,10 +106,9 @@ class TopicRecorder:
         self.on_subscribe = on_subscribe
         self.log = log or (lambda text: node.get_logger().warning(text))
         self.subscribed: dict[str, str] = {}
-        self._subscriptions = []
         self._warned: set[str] = set()
-        self._lock = threading.Lock()
         self._poll_lock = threading.Lock()
+        self._write_lock = threading.Lock()
         self._stopped = False
         self.last_message_time = time.monotonic()
         # Own callback group: ordered among themselves, independent of the node's other callbacks.
@@ -169,12 +168,13 @@ class TopicRecorder:
         writer = self.writer
 
         def store(stamp: int, data: bytes, _topic=topic) -> None:
-            if self._stopped:
-                return
-            try:
-                writer.write(_topic, stamp, data)
-            except InputError:  # the writer was closed while this callback was queued
-                return
+            with self._write_lock:
+                if self._stopped:
+                    return
+                try:
+                    writer.write(_topic, stamp, data)
+                except InputError:  # the writer was closed while this callback was queued
+                    return
             self.last_message_time = time.monotonic()
 
         def on_raw_info(data, info):
@@ -184,31 +184,18 @@ class TopicRecorder:
             store(time.time_ns(), data)
 
         callback = on_raw_info if self.use_message_info else on_raw
-        sub = self.node.create_subscription(cls, topic, callback, qos, raw=True,
-                                            callback_group=self._group)
-        with self._lock:
-            self._subscriptions.append(sub)
-            self.subscribed[topic] = msgtype
+        self.node.create_subscription(cls, topic, callback, qos, raw=True, callback_group=self._group)
+        self.subscribed[topic] = msgtype
         if self.on_subscribe:
             self.on_subscribe(topic, msgtype)
 
     def stop(self) -> None:
-        """Stop recording: destroy the timer and the subscriptions (the writer stays open)."""
-        with self._poll_lock:
-            if self._stopped:
-                return
+        """Stop recording: once this returns nothing more is written, so the writer may close.
+
+        The subscriptions stay until their node is destroyed: destroying them here, while another
+        thread may be spinning the node, could crash the process (ros2/rclpy#255)."""
+        with self._write_lock, self._poll_lock:
             self._stopped = True
-        try:
-            self.node.destroy_timer(self._timer)
-        except Exception:
-            pass
-        with self._lock:
-            subs, self._subscriptions = self._subscriptions, []
-        for sub in subs:
-            try:
-                self.node.destroy_subscription(sub)
-            except Exception:
-                pass
 
 
 def record_topics(node, writer: bagio.BagWriter, topics: Iterable[str] | None = None,

@@ -153,7 +153,7 @@ def run_demo(args) -> int:
         if writer is not None:
             writer.close()
         if probe is not None:
-            probe.close()
+            probe.close(destroy_participant=not graph.killed_nodes())
         codes = graph.stop()
         progress.say("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
     progress.mark("graph_stopped")

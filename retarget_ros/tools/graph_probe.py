@@ -9,6 +9,10 @@ import threading
 
 from ..ros_env import apply_ros_environment
 
+# Probes closed without destroying their DDS participant (see GraphProbe.close); the process must
+# then end through exit_if_abandoned(), which skips the interpreter's teardown of these objects.
+_ABANDONED: list = []
+
 
 class GraphProbe:
     def __init__(self, domain_id: int | None = None, name: str = "retarget_graph_probe", threads: int = 2,
@@ -28,15 +32,16 @@ class GraphProbe:
             self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = None
+        self._closing = threading.Event()
         if spin_thread:
             self._thread = threading.Thread(target=self._spin, daemon=True, name=f"spin-{name}")
             self._thread.start()
 
     def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # context shut down by close()
-            pass
+        # Its own loop rather than executor.spin(): close() ends it and joins this thread before
+        # anything is destroyed (destroying entities under a spinning executor can crash).
+        while not self._closing.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.5)
 
     def node_names(self) -> set[str]:
         return {name for name, _ns in self.node.get_node_names_and_namespaces()}
@@ -91,9 +96,36 @@ class GraphProbe:
 
         self.node.create_subscription(ClipInfo, topic, callback, LATCHED)
 
-    def close(self) -> None:
-        self.executor.shutdown()
+    def close(self, destroy_participant: bool = True) -> None:
+        """Stop spinning, wait for running callbacks, then destroy the node and the context.
+
+        ``destroy_participant=False`` after a peer process was killed by a signal: rmw_fastrtps
+        8.4 always adds Fast DDS's shared-memory transport for the LOCALHOST discovery range
+        (the XML profile cannot remove it), and a peer killed while writing into a shared port
+        can make Fast DDS 2.14 crash (SIGSEGV in SharedMemChannelResource::release) when this
+        process later destroys its participant. The probe then only stops spinning; the caller
+        ends the process with exit_if_abandoned(), and the OS frees the participant."""
+        from ..ros.executor_stop import stop_executor
+
+        self._closing.set()
+        if self._thread is not None:
+            self.executor.wake()
+            self._thread.join()
+        stop_executor(self.executor)
+        if not destroy_participant:
+            _ABANDONED.append(self)
+            return
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+
+
+def exit_if_abandoned(code: int) -> None:
+    """If a probe was closed without destroying its participant: end the process now with
+    ``code`` (output flushed), skipping the interpreter's teardown of the DDS objects."""
+    import os
+    import sys
+
+    if _ABANDONED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)

@@ -1,0 +1,23 @@
+"""Stopping an rclpy executor so that nothing is still running when its node is destroyed.
+
+Destroying a node while a callback of it runs, or while another thread waits on its entities,
+can crash the process (SIGSEGV; ros2/rclpy#663). rclpy 7.1's ``Executor.shutdown`` does not wait
+for a MultiThreadedExecutor's callbacks in flight (it tests the flag it has just set), so the
+pool is drained here before the caller destroys anything.
+"""
+
+from __future__ import annotations
+
+
+def stop_executor(executor) -> None:
+    """Shut ``executor`` down and wait until none of its callbacks is running.
+
+    Call it from the thread that spun the executor, after spinning has returned (or after the
+    spin thread has been joined)."""
+    from rclpy.executors import MultiThreadedExecutor
+
+    executor.shutdown()
+    if isinstance(executor, MultiThreadedExecutor):
+        pool = getattr(executor, "_executor", None)  # its concurrent.futures pool (rclpy internals)
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
