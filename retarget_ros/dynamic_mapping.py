@@ -109,7 +109,7 @@ from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
-from .robot_motion import RobotMotion
+from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .support_polygon import fraction_inside, signed_margin
 from .zmp_trajectory import ZmpTrajectory
 
@@ -125,7 +125,7 @@ class DynamicOptions:
     zmp_method: str = "projection"  # 'projection' (paper: motion.zmp_desired) | 'nakaoka' (baseline)
     padding_s: float = 3.0  # steady padding at both ends for the CoM BVP
     pin_moving_ends: bool = True  # an end whose input CoM moves faster than moving_end_speed is pinned to that CoM instead of padded steady (not in the paper; see the module doc)
-    moving_end_speed: float = 0.05  # m/s, over the first / last 0.05 s
+    moving_end_speed: float = MOVING_END_SPEED  # m/s, mean over the first / last 0.05 s
     epsilon_m: float = 1e-4  # convergence: mean per-frame pelvis xy change in one iteration (m)
     max_iterations: int = 20
     newton_steps: int = 1  # Newton steps of the kinematic resolution per iteration
@@ -633,11 +633,9 @@ def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np
 
 def _moving_end_pins(com: np.ndarray, rate_hz: float, opt) -> tuple:
     """(start, end) CoM xy pins for solve_com: the input CoM at an end where it moves faster than
-    ``opt.moving_end_speed`` (mean over 0.05 s), else None (steady padding)."""
-    k = min(max(1, int(round(0.05 * rate_hz))), len(com) - 1)
-    speed = [np.linalg.norm(com[k, :2] - com[0, :2]) * rate_hz / k,
-             np.linalg.norm(com[-1, :2] - com[-1 - k, :2]) * rate_hz / k]
-    return tuple(com[i, :2].copy() if v > opt.moving_end_speed else None for i, v in zip((0, -1), speed))
+    ``opt.moving_end_speed`` (robot_motion.moving_ends), else None (steady padding)."""
+    moving = moving_ends(com[:, :2], rate_hz, opt.moving_end_speed)
+    return tuple(com[i, :2].copy() if m else None for i, m in zip((0, -1), moving))
 
 
 def _near_limits(q_leg: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_hz: float, ramp_s: float,
@@ -665,7 +663,7 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     tol = 1e-6
     A, W, d = _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding)
     d, reach_limited = _reach_project(kin, d, target_pos, target_R, opt, riding)
-    dq = [W[k] - np.einsum("tij,tj->ti", A[k], d) for k in range(2)]
+    dq = _leg_joint_steps(A, W, d)
     if opt.clamp_joint_limits:
         # active set: lock the joints that sit at a limit and are pushed further out
         push = [((q[:, leg_q[k]] <= lo_k[k] + tol) & (dq[k] < 0)) | ((q[:, leg_q[k]] >= hi_k[k] - tol) & (dq[k] > 0))
@@ -680,7 +678,7 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
             d[rows], reach_limited[rows] = _reach_project(sub, d_r, target_pos[:, rows], target_R[:, rows], opt, pick(riding))
             for k in range(2):
                 A[k][rows], W[k][rows] = A_r[k], W_r[k]
-                dq[k] = (W[k] - np.einsum("tij,tj->ti", A[k], d)) * free[k]
+            dq = _leg_joint_steps(A, W, d, free)
     big = np.maximum(np.abs(dq[0]).max(axis=1), np.abs(dq[1]).max(axis=1))
     sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
     if opt.clamp_joint_limits:
@@ -702,6 +700,13 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
         clamped = int(np.sum(np.abs(clipped - legs) > 1e-9))
         q[:, all_leg_q] = clipped
     return d, clamped, reach_limited
+
+
+def _leg_joint_steps(A, W, d, free=None) -> list:
+    """Each leg's joint step that goes with the pelvis shifts d (T, 2) of _embedded_step: W - A d,
+    zero for locked joints (``free`` 0)."""
+    steps = [W[k] - np.einsum("tij,tj->ti", A[k], d) for k in range(2)]
+    return steps if free is None else [s * f for s, f in zip(steps, free)]
 
 
 def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding=None) -> None:

@@ -113,6 +113,7 @@ from .robot_model import RobotModel, as_se3, rot_z
 # --------------------------------------------------------------------------------------------
 
 
+REACHED_POS_M, REACHED_ROT_RAD = 1e-3, 1e-2  # a stance sole this close to its target counts as met
 SWING_LOW_TOL = 0.005  # m: a swing sole this far below its target gets the swing_rot_weight re-solve
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
@@ -805,7 +806,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             for _ in range(o.pelvis_fix_passes):
                 if not _pelvis_fix_pass(robot, res, stance, rate_hz, o):
                     break
-            if o.pelvis_fix_smooth_s > 0.05 and _stance_bad(res, stance, 1e-3, 1e-2).any():
+            if o.pelvis_fix_smooth_s > 0.05 and _stance_bad(res, stance).any():
                 # what the wide windows left: the original narrow (0.05 s) windows, stance feet first
                 from dataclasses import replace as _replace
                 o_narrow = _replace(o, pelvis_fix_smooth_s=0.05)
@@ -820,7 +821,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
 
 
 def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], rot_weight: float,
-                      tol_pos: float = 1e-3) -> int:
+                      tol_pos: float = REACHED_POS_M) -> int:
     """In place: every stance step (footprint) with a frame whose sole the leg misses by more than
     ``tol_pos`` is re-solved with orientation weight ``rot_weight`` (m/rad), seeded from its angles;
     a frame keeps the new angles where its sole position error drops. Wide, deep salsa stances put
@@ -843,7 +844,7 @@ def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str,
         keep = ts[better]
         res.leg_q[f][keep] = q[better]
         res.leg_position_error[f][keep], res.leg_rotation_error[f][keep] = ep[better], er[better]
-        res.unreachable[f][keep] = ~((ep[better] < 1e-3) & (er[better] < 1e-2))
+        res.unreachable[f][keep] = ~((ep[better] < REACHED_POS_M) & (er[better] < REACHED_ROT_RAD))
         changed += len(keep)
     return changed
 
@@ -1003,7 +1004,8 @@ def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutof
     return out
 
 
-def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: float, tol_rot: float) -> np.ndarray:
+def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: float = REACHED_POS_M,
+                tol_rot: float = REACHED_ROT_RAD) -> np.ndarray:
     bad = np.zeros(len(res.pelvis_pos), bool)
     for f in FEET:
         bad |= stance[f] & ((res.leg_position_error[f] > tol_pos) | (res.leg_rotation_error[f] > tol_rot))
@@ -1074,7 +1076,7 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
     can; re-solve the legs there. Returns False when nothing was to fix."""
     from scipy.ndimage import gaussian_filter1d
     T = len(res.pelvis_pos)
-    bad = _stance_bad(res, stance, 1e-3, 1e-2)
+    bad = _stance_bad(res, stance)
     if not bad.any():
         return False
     delta = np.full((T, 6), np.nan)

@@ -5,9 +5,10 @@ bridge/controller nodes make: ``cmd, dbg = controller.update(t, sim.state()); si
 through the whole clip, with ``settle_before_s`` holding the first frame and ``settle_after_s``
 holding the last, and returns a :class:`PerformResult` with the metrics and time series.
 
-A clip that starts in motion (pelvis faster than 0.05 m/s at frame 0, e.g. FunctionalWalk, the
-salsa) is entered moving by default (``moving_start='auto'``, not in the paper): the simulation
-starts at frame 0 with the motion's velocity and no settle hold ('never' restores the hold); one
+A clip that starts in motion (pelvis faster than 0.05 m/s over its first frame:
+robot_motion.moving_ends; e.g. FunctionalWalk, the salsa) is entered moving by default
+(``moving_start='auto'``, not in the paper): the simulation starts at frame 0 with the motion's
+velocity and no settle hold ('never' restores the hold); one
 that ends in motion (a trimmed clip) gets no settle hold after its last frame (``moving_end``).
 
 Metrics (over the ticks with at least one foot loaded, clip + settles):
@@ -38,7 +39,7 @@ from .balance import BalanceController
 from .balance.metrics import tracking_figures
 from .balance.orientation_pi import quat_xyzw_to_rpy
 from .footprint import DOUBLE, LEFT, RIGHT
-from .robot_motion import RobotMotion
+from .robot_motion import RobotMotion, moving_ends
 from .sim import SimRobot
 from .support_polygon import matrix_to_quat, quat_to_matrix, signed_margin
 from .zmp_trajectory import ZmpTrajectory
@@ -105,7 +106,7 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
     """Run ``motion`` on ``robot`` in MuJoCo with the balance controller (see module doc).
 
     ``moving_start`` (not in the paper): 'auto' (default) -- a clip that starts in motion (pelvis
-    faster than 0.05 m/s at frame 0, e.g. mid-walk) is entered moving: the simulation starts from
+    faster than 0.05 m/s over the first frame, e.g. mid-walk) is entered moving: the simulation starts from
     frame 0 WITH the motion's velocity and no settle hold (holding a moving frame still and then
     releasing it at full speed is an impact that topples the robot); 'never': always hold frame 0
     for ``settle_before_s`` from rest (the old behaviour); 'always': always enter moving.
@@ -126,13 +127,13 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
     ctrl = BalanceController(robot, motion, gains, enabled)
     dt = 1.0 / control_rate_hz
     v0 = _initial_velocity(motion, robot) if motion.frame_count >= 2 else None
-    moving = v0 is not None and (moving_start == "always" or (moving_start == "auto" and np.linalg.norm(v0[:3]) > 0.05))
+    # over one frame: the simulation is entered with exactly that frame-0 velocity
+    starts_moving, ends_moving = moving_ends(motion.pelvis_position, motion.rate_hz, window_s=0.0)
+    moving = v0 is not None and (moving_start == "always" or (moving_start == "auto" and starts_moving))
     if moving:
         settle_before_s = 0.0
-    if moving_end == "auto" and motion.frame_count >= 2:
-        v_end = (np.asarray(motion.pelvis_position[-1], float) - np.asarray(motion.pelvis_position[-2], float)) * motion.rate_hz
-        if np.linalg.norm(v_end) > 0.05:
-            settle_after_s = 0.0
+    if moving_end == "auto" and ends_moving:
+        settle_after_s = 0.0
     n_before = int(round(settle_before_s * control_rate_hz))
     n_clip = int(round(motion.duration_s * control_rate_hz))
     n_after = int(round(settle_after_s * control_rate_hz))

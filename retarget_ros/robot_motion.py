@@ -15,6 +15,23 @@ from .footprint import Footprint
 from .timebase import SampledAtRate
 from .zmp_trajectory import ZmpTrajectory
 
+MOVING_END_SPEED = 0.05  # m/s: above this an end of a clip counts as moving (trimmed mid-step)
+MOVING_END_WINDOW_S = 0.05
+
+
+def moving_ends(path, rate_hz: float, speed: float = MOVING_END_SPEED,
+                window_s: float = MOVING_END_WINDOW_S) -> tuple[bool, bool]:
+    """Whether a trajectory (T, d) (pelvis, CoM) is moving at its start and at its end: its mean
+    speed over the first / last ``window_s`` above ``speed``. Such an end is entered or left
+    moving (the CoM pinned, no settle hold) rather than padded or held still."""
+    path = np.asarray(path, float)
+    if len(path) < 2:
+        return False, False
+    k = min(max(1, int(round(window_s * rate_hz))), len(path) - 1)
+    start = np.linalg.norm(path[k] - path[0]) * rate_hz / k
+    end = np.linalg.norm(path[-1] - path[-1 - k]) * rate_hz / k
+    return bool(start > speed), bool(end > speed)
+
 
 @dataclass
 class RobotMotion(SampledAtRate):

@@ -47,11 +47,18 @@ FEET = ("left", "right")
 GRAVITY = 9.81
 CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")
 
+
+def _default_gain_path():
+    from ..config import config_dir
+
+    return config_dir() / "controllers" / "default.yaml"
+
+
 @functools.lru_cache(maxsize=1)
 def _default_gain_file() -> dict:
-    from ..config import config_dir, load_ros_params
+    from ..config import load_ros_params
 
-    return load_ros_params(config_dir() / "controllers" / "default.yaml").get("balance", {})
+    return load_ros_params(_default_gain_path()).get("balance", {})
 
 
 def default_gains() -> dict:
@@ -62,7 +69,9 @@ def default_gains() -> dict:
 def load_gains(path=None, node_name: str | None = None) -> dict:
     """Gains from a ROS param file (``/**: ros__parameters: balance: {...}``) merged over the
     defaults (config/controllers/default.yaml; ``path`` None: those). Also returns ``enabled``."""
-    if path is None:
+    from pathlib import Path
+
+    if path is None or Path(path).resolve() == _default_gain_path().resolve():
         return default_gains()
     from ..config import load_ros_params
 
