@@ -40,7 +40,7 @@ import numpy as np
 
 from .errors import InputError
 from .filters import lowpass, orthonormalize
-from .footprint import FEET
+from .footprint import FEET, LEFT, RIGHT
 from .lower_body import (
     HumanLowerBody,
     LowerBodyOptions,
@@ -50,7 +50,7 @@ from .lower_body import (
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
-from .support_polygon import matrix_to_quat
+from .support_polygon import matrix_to_quat, sole_corners_3d
 from .upper_body_ik import (
     HumanUpperBody,
     UpperBodyOptions,
@@ -61,6 +61,7 @@ from .zmp_mapping import nakaoka_zmp, project_zmp
 from .zmp_trajectory import ZmpTrajectory
 
 SIDE_SUFFIX = {"left": "_l", "right": "_r"}
+SWING_FLOOR_TOL_M = 0.005  # a swing sole corner deeper than this under the floor is counted
 
 
 @dataclass
@@ -103,6 +104,8 @@ class KinematicReport:
     stance_slide_max_m: float = 0.0
     stance_height_max_m: float = 0.0
     stance_tilt_max_rad: float = 0.0
+    swing_below_floor_max_m: float = 0.0  # deepest sole corner of a swing foot below the floor
+    swing_below_floor_frames: int = 0  # frames with a swing sole corner more than SWING_FLOOR_TOL_M below it
     hand_error_mean_mm: float = 0.0
     hand_error_p95_mm: float = 0.0
     footprints: int = 0
@@ -122,7 +125,8 @@ class KinematicReport:
                 f"pelvis lowered {self.pelvis_lowered_frames} (max {1000 * self.pelvis_lowered_max_m:.0f} mm), "
                 f"moved {self.pelvis_fixed_frames} (max {1000 * self.pelvis_fix_max_m:.0f} mm, {self.pelvis_fix_max_rad:.2f} rad), "
                 f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
-                f"tilt {self.stance_tilt_max_rad:.2f} rad, "
+                f"tilt {self.stance_tilt_max_rad:.2f} rad, swing below floor {1000 * self.swing_below_floor_max_m:.0f} mm "
+                f"({self.swing_below_floor_frames} frames > {1000 * SWING_FLOOR_TOL_M:.0f} mm), "
                 f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
                 f"{self.footprints} footprints, DS {100 * self.double_support_fraction:.0f}%, "
                 f"{self.frames / t if t > 0 else float('nan'):.0f} frames/s")
@@ -373,6 +377,9 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
                          f"the robot's legs reach with the feet flat")
     if o.verify:
         rep.stance_slide_max_m, rep.stance_height_max_m, rep.stance_tilt_max_rad = stance_errors(robot, motion)
+        depth = swing_floor_depth(robot, motion)
+        rep.swing_below_floor_max_m = float(depth.max()) if depth.size else 0.0
+        rep.swing_below_floor_frames = int(np.count_nonzero(depth.max(axis=1) > SWING_FLOOR_TOL_M))
     timing["verify"] = time.perf_counter() - t0
     rep.timing_s = timing
     return KinematicResult(motion, rep, sup, low, up, zmp_n, lower_h, upper_h, ZmpTrajectory(zxy, rate, "human"))
@@ -391,6 +398,22 @@ def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float,
             height = max(height, abs(float(p[2] - fp.position[2])))
             tilt = max(tilt, float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
     return slide, height, tilt
+
+
+def swing_floor_depth(robot: RobotModel, motion: RobotMotion, ground_z: float = 0.0) -> np.ndarray:
+    """(T, 2) how far the lowest sole corner of each swing foot (left, right) is below the floor
+    (m; 0 above it or in stance), from whole-body forward kinematics of the motion's joint angles
+    and base. The swing targets stay above the floor; the joint-space swing low-pass
+    (lower_body.smooth_swing_hz) and unreachable swing targets can sink the sole."""
+    qf = motion.q_full_all()
+    support = np.asarray(motion.support)
+    depth = np.zeros((motion.frame_count, 2))
+    for k, (foot, bit) in enumerate((("left", LEFT), ("right", RIGHT))):
+        for t in np.flatnonzero((support & bit) == 0):
+            p, R = robot.sole_pose(qf[t], foot)
+            lowest = sole_corners_3d(p, R, robot.foot_length, robot.foot_width)[:, 2].min()
+            depth[t, k] = max(0.0, float(ground_z - lowest))
+    return depth
 
 
 def _main(argv=None) -> int:

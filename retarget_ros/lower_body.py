@@ -107,6 +107,7 @@ from .chain_batch import (
 from .filters import lowpass, orthonormalize
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
+from .support_polygon import sole_corners_3d
 
 # --------------------------------------------------------------------------------------------
 # Leg inverse kinematics
@@ -412,6 +413,7 @@ class LowerBodyOptions:
     max_reach_fraction: float = 0.93  # of the stretched hip->sole distance; pelvis lowered beyond
     lowering_smooth_s: float = 0.3  # window for smoothing the pelvis lowering
     swing_min_height: float = 0.0  # swing soles are kept at least this high (m above the floor)
+    swing_corners_above_floor: bool = True  # a tilted swing sole is raised until its lowest corner is at swing_min_height
     swing_clearance_m: float | None = None  # (measured: no fewer falls, so off) mid-swing clearance of the sole's lowest point, added as a smooth bump (None/0: off)
     swing_fade: float = 0.25  # fraction of the swing over which the actor's path shape fades in/out
     swing_max_tilt: float | None = None  # rad: cap on the swing foot's tilt from horizontal (None: as the actor's)
@@ -448,6 +450,7 @@ class LowerBodyOptions:
     smooth_swing_hz: float | None = 2.0  # zero-phase low-pass of the swing legs' joint angles (stance frames untouched)
     smooth_swing_only_unreachable: bool = False  # True: only around swing frames whose target the leg cannot reach (a low-pass of every swing flattens short steps' foot clearance)
     smooth_swing_ramp_s: float = 0.2  # the swing angles are matched to the stance angles at lift-off / touch-down over this time
+    swing_keep_sole_height: bool = False  # blend the low-passed swing angles back to the IK's where they sink the sole (off: measured worse, see _keep_swing_sole_height)
 
 
 @dataclass
@@ -490,6 +493,7 @@ class LowerBodyResult:
     step_clamped_footprints: int = 0  # footprints moved closer to the other foot (max_step_lateral / max_step_forward)
     squat_limited_frames: int = 0  # frames whose pelvis was kept above min_pelvis_height_fraction (actor squats deeper)
     squat_limited_max: float = 0.0  # m: the largest such raise
+    swing_unsmoothed_frames: int = 0  # swing frames whose low-passed angles sank the sole: blended back to the IK's
     stance_replanted_frames: int = 0  # stance frames re-solved position first (plant_stance_feet): the sole tilts there
 
 
@@ -770,6 +774,12 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                 tilt = np.arccos(np.clip(np.asarray(Rs)[:, 2, 2], -1.0, 1.0))
                 lowest = pos[:, 2] - 0.5 * robot.foot_length * np.sin(tilt)
                 pos[:, 2] += bump * np.maximum(o.swing_clearance_m - np.maximum(lowest, 0.0), 0.0)
+            if o.swing_corners_above_floor:
+                # not in the paper: the actor's foot pitch near a contact (toe-off, heel strike) put
+                # a sole corner of the robot's flat-soled foot under the floor while its centre
+                # stayed above (FunctionalWalk, G1: 305 of 438 frames more than 5 mm under)
+                lowest = sole_corners_3d(pos, Rs, robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
+                pos[:, 2] += np.maximum(o.swing_min_height - lowest, 0.0)
             low = pos[:, 2] < o.swing_min_height
             clipped += int(low.sum())
             pos[low, 2] = o.swing_min_height
@@ -961,8 +971,41 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
                 where = res.unreachable[f] & ~stance[f]
                 if not where.any():
                     continue
-            res.leg_q[f] = smooth_swing_joints(res.leg_q[f], stance[f], rate_hz, o.smooth_swing_hz,
-                                               o.smooth_swing_ramp_s, ch.q_lower, ch.q_upper, where)
+            q_smooth = smooth_swing_joints(res.leg_q[f], stance[f], rate_hz, o.smooth_swing_hz,
+                                           o.smooth_swing_ramp_s, ch.q_lower, ch.q_upper, where)
+            if o.swing_keep_sole_height:
+                q_smooth, lifted = _keep_swing_sole_height(robot, f, q_smooth, res.leg_q[f], res, stance[f], rate_hz)
+                res.swing_unsmoothed_frames += lifted
+            res.leg_q[f] = q_smooth
+
+
+def _keep_swing_sole_height(robot: RobotModel, foot: str, q_smooth: np.ndarray, q_ik: np.ndarray,
+                            res: LowerBodyResult, stance: np.ndarray, rate_hz: float,
+                            tol: float = SWING_LOW_TOL, sigma_s: float = 0.03) -> tuple[np.ndarray, int]:
+    """The low-passed swing angles, blended back towards the leg IK's ``q_ik`` (smooth window)
+    wherever they put the sole more than ``tol`` lower than the IK did. A joint-space low-pass
+    flattens the knee and hip excursions of a swing, so the sole sank below the floor (20-30 mm
+    in every step of FunctionalWalk on the G1). Off by default: measured on the real clips it made
+    every plan and no performance better (planned ZMP inside, G1: walk 84 -> 39 %, modern 92 ->
+    86 %, salsa 55 -> 44 %; Talos modern falls at 4.6 s instead of 6.0 s): the flattened swing
+    is also a slower one, whose leg accelerations move the multibody ZMP less (and, probably, a
+    sole grazing the floor in simulation acts as extra support). The sinking is reported instead
+    (``swing_below_floor_max_m``). Returns (angles, frames blended)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    bc = batch_chain(robot.leg_chain(foot))
+    up = np.asarray(res.pelvis_R, float)[:, 2, :]  # world z in the pelvis (chain root) frame
+    height = lambda q: np.einsum("ti,ti->t", bc.pose(q, "sole")[0], up)  # noqa: E731
+    h_ik = height(q_ik)
+    q, w = q_smooth, np.zeros(len(q_ik))
+    for _ in range(4):
+        sunk = ~stance & (height(q) < h_ik - tol)
+        if not sunk.any():
+            break
+        window = np.clip(gaussian_filter1d(sunk.astype(float), max(1.0, sigma_s * rate_hz), mode="nearest") * 3.0, 0, 1)
+        w = np.maximum(w, np.maximum(window, sunk))
+        q = (1.0 - w)[:, None] * q_smooth + w[:, None] * q_ik
+    return q, int(np.sum(w > 1e-3))
 
 
 def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutoff_hz: float, ramp_s: float,

@@ -179,6 +179,7 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "stance_foot_slide_max_m": num(kinematic.get("stance_slide_max_m")),
         "stance_foot_height_max_m": num(kinematic.get("stance_height_max_m")),
         "stance_foot_tilt_max_rad": num(kinematic.get("stance_tilt_max_rad")),
+        "swing_foot_below_floor_max_m": num(kinematic.get("swing_below_floor_max_m")),
         "hand_error_mean_mm": num(kinematic.get("hand_error_mean_mm")),
         "hand_error_p95_mm": num(kinematic.get("hand_error_p95_mm")),
         "timings_s": {k: float(v) for k, v in timings.items()},

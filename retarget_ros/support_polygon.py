@@ -46,13 +46,17 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(R.shape[:-2] + (4,))
 
 
-def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
-    """Ground-plane corners (..., 4, 2) of the sole rectangle(s), counter-clockwise seen from above."""
-    R = quat_to_matrix(quat_xyzw)
+def sole_corners_3d(position: np.ndarray, R: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
+    """World corners (..., 4, 3) of the sole rectangle(s) at ``position`` (..., 3) with rotation
+    ``R`` (..., 3, 3), counter-clockwise seen from above when the sole is level."""
     hl, hw = 0.5 * foot_length, 0.5 * foot_width
     local = np.array([[hl, hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0], [hl, -hw, 0.0]])
-    world = np.asarray(position, float)[..., None, :] + np.einsum("...ij,kj->...ki", R, local)
-    return world[..., :2]
+    return np.asarray(position, float)[..., None, :] + np.einsum("...ij,kj->...ki", np.asarray(R, float), local)
+
+
+def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
+    """Ground-plane corners (..., 4, 2) of the sole rectangle(s), counter-clockwise seen from above."""
+    return sole_corners_3d(position, quat_to_matrix(quat_xyzw), foot_length, foot_width)[..., :2]
 
 
 def _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width):

@@ -469,6 +469,14 @@ def test_synthetic_walk(name):
     # resampling option
     res100 = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(rate_hz=100.0))
     assert res100.motion.rate_hz == 100.0 and abs(res100.motion.duration_s - res.motion.duration_s) < 0.02
+    # the swing-floor check sees a swing foot pushed into the floor (the base lowered 5 cm)
+    from dataclasses import replace
+
+    from retarget_ros.kinematic_mapping import swing_floor_depth
+
+    assert swing_floor_depth(robot, res.motion).max() == pytest.approx(res.report.swing_below_floor_max_m)
+    sunk = replace(res.motion, pelvis_position=res.motion.pelvis_position - np.array([0.0, 0.0, 0.05]))
+    assert swing_floor_depth(robot, sunk).max() > res.report.swing_below_floor_max_m + 0.02
 
 
 # ------------------------------------------------------------------ real data
@@ -615,3 +623,23 @@ def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
     assert planted.report.stance_slide_max_m < 0.005 and planted.report.stance_height_max_m < 0.005
     assert planted.report.stance_tilt_max_rad > sliding.report.stance_tilt_max_rad - 1e-6
     assert planted.report.position_limit_violations == 0
+
+
+def test_swing_low_pass_sinks_the_walk_swing_and_the_height_guard_lifts_it(real_landmarks):
+    """The joint-space swing low-pass (smooth_swing_hz) flattens FunctionalWalk's swings on the G1
+    until the sole corners go below the floor; the report counts those frames, and the optional
+    swing_keep_sole_height blend (off by default: it measured worse downstream) removes most of
+    them (the deepest frames are unreachable swing targets, which it does not change)."""
+    from dataclasses import replace
+
+    if "functional_walk" not in real_landmarks:
+        pytest.skip("functional_walk missing")
+    lm, zmp = real_landmarks["functional_walk"]
+    robot = RobotModel.load("g1")
+    default = map_kinematic(lm, robot, zmp, KinematicOptions(clip="walk"))
+    opts = KinematicOptions(clip="walk")
+    guarded = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, swing_keep_sole_height=True)))
+    print(f"default: {default.report.summary()}\nguarded: {guarded.report.summary()}")
+    assert default.report.swing_below_floor_frames > 50
+    assert guarded.lower.swing_unsmoothed_frames > 0
+    assert guarded.report.swing_below_floor_frames < 0.5 * default.report.swing_below_floor_frames
