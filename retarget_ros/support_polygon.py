@@ -59,12 +59,28 @@ def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float
     return sole_corners_3d(position, quat_to_matrix(quat_xyzw), foot_length, foot_width)[..., :2]
 
 
+GROUNDED_TOL_M = 0.005  # a sole corner this much higher than the sole's lowest one is not in contact
+
+
+def grounded_corners(position, quat_xyzw, foot_length: float, foot_width: float) -> np.ndarray:
+    """Ground-plane corners (T, 4, 2) of the sole in contact: a corner more than GROUNDED_TOL_M
+    above the sole's lowest corner (a tilted sole: on an edge or a corner) is replaced by that
+    lowest corner, so the polygon is only what touches the floor (flat soles: all four)."""
+    c = sole_corners_3d(np.asarray(position, float).reshape(-1, 3), quat_to_matrix(np.asarray(quat_xyzw, float).reshape(-1, 4)),
+                        foot_length, foot_width)
+    z = c[:, :, 2]
+    lowest = np.argmin(z, axis=1)
+    up = z > z[np.arange(len(z)), lowest][:, None] + GROUNDED_TOL_M
+    xy = c[:, :, :2]
+    return np.where(up[:, :, None], xy[np.arange(len(z)), lowest][:, None, :], xy)
+
+
 def _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width):
-    """(T, 8, 2) corner points of the feet in contact (a foot not in contact repeats the other's
-    corners) and the (T,) flight mask."""
+    """(T, 8, 2) grounded corner points of the feet in contact (a foot not in contact repeats
+    the other's corners) and the (T,) flight mask."""
     support = np.asarray(support).reshape(-1)
-    cl = sole_corners(left_pos, left_quat, foot_length, foot_width).reshape(-1, 4, 2)
-    cr = sole_corners(right_pos, right_quat, foot_length, foot_width).reshape(-1, 4, 2)
+    cl = grounded_corners(left_pos, left_quat, foot_length, foot_width)
+    cr = grounded_corners(right_pos, right_quat, foot_length, foot_width)
     left_down = (support & LEFT).astype(bool)
     right_down = (support & RIGHT).astype(bool)
     a = np.where(left_down[:, None, None], cl, cr)

@@ -274,9 +274,10 @@ def test_controllers_earn_their_place_on_the_dance(dance_plans):
         on = perform(motion, "g1", None, ALL_ON, 200.0, disturbances=dist)
         off = perform(motion, "g1", None, ALL_OFF, 200.0, disturbances=dist)
         print(f"dance, {name} push: on {on.summary()} | off {off.summary()}")
-        # pushed, the measured ZMP sits at the support edge for a while (84-89 %; the grid of
-        # pushes is bench/bench_push_grid.py): survival is the claim, the fraction a sanity bound
-        assert not on.fell and on.zmp_inside_fraction > 0.8
+        # pushed, a foot rolls onto its edge and the measured ZMP sits on that edge for a while
+        # (77 % inside with the polygon of the grounded sole corners; the grid of pushes is
+        # bench/bench_push_grid.py): survival is the claim, the fraction a sanity bound
+        assert not on.fell and on.zmp_inside_fraction > 0.7
         assert off.fell
     heavy = perform(motion, "g1", None, ALL_ON, 200.0, disturbances={"mass_factor": 1.1})
     print(f"dance, trunk mass x1.1: {heavy.summary()}")

@@ -129,3 +129,26 @@ def test_render_offscreen(g1):
         pytest.skip(str(exc))
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
     assert img.std() > 5  # not a blank frame
+
+
+def test_support_polygon_is_what_touches_the_floor():
+    """A sole pivoting on its toe edge (heel 0.3 rad up) supports only along that edge: the ZMP
+    under its centre is inside the flat sole's polygon and outside the pivoting one's."""
+    from scipy.spatial.transform import Rotation
+
+    from retarget_ros.footprint import LEFT
+    from retarget_ros.support_polygon import grounded_corners
+
+    L, W = 0.2, 0.1
+    flat_q = np.array([[0.0, 0.0, 0.0, 1.0]])
+    R = Rotation.from_euler("y", 0.3)  # +y pitch: toe down, heel up
+    toe = np.array([0.5 * L, 0.0, 0.0])
+    pivot_pos = (toe - R.apply(toe))[None]  # the toe edge stays on the floor at x = L/2
+    pivot_q = R.as_quat()[None]
+    centre = np.array([[0.0, 0.0]])
+    flat = signed_margin(centre, np.zeros((1, 3)), flat_q, np.zeros((1, 3)), flat_q, np.array([LEFT]), L, W)
+    pivot = signed_margin(centre, pivot_pos, pivot_q, pivot_pos, pivot_q, np.array([LEFT]), L, W)
+    assert flat[0] == pytest.approx(0.05)  # half the width to the side edges
+    assert pivot[0] < -0.09  # the toe edge is 0.1 m ahead
+    corners = grounded_corners(pivot_pos, pivot_q, L, W)[0]
+    assert np.allclose(np.unique(np.round(corners[:, 0], 6)), [0.5 * L])
