@@ -9,15 +9,21 @@ pool is drained here before the caller destroys anything.
 from __future__ import annotations
 
 
+def drain_callbacks(executor) -> None:
+    """Wait until none of a MultiThreadedExecutor's callbacks is running (other executors run
+    their callbacks in the spinning thread: nothing to wait for once spin has returned)."""
+    from rclpy.executors import MultiThreadedExecutor
+
+    if isinstance(executor, MultiThreadedExecutor):
+        pool = getattr(executor, "_executor", None)  # its concurrent.futures pool (rclpy internals)
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
 def stop_executor(executor) -> None:
     """Shut ``executor`` down and wait until none of its callbacks is running.
 
     Call it from the thread that spun the executor, after spinning has returned (or after the
     spin thread has been joined)."""
-    from rclpy.executors import MultiThreadedExecutor
-
     executor.shutdown()
-    if isinstance(executor, MultiThreadedExecutor):
-        pool = getattr(executor, "_executor", None)  # its concurrent.futures pool (rclpy internals)
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+    drain_callbacks(executor)

@@ -7,7 +7,7 @@ import sys
 
 from ..errors import RetargetError
 from ..ros_env import apply_ros_environment
-from .executor_stop import stop_executor
+from .executor_stop import drain_callbacks
 
 
 def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
@@ -49,7 +49,11 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
             raise
     finally:
         if executor is not None:
-            stop_executor(executor)  # no callback may still run when the node is destroyed
+            # no callback may still run when the node is destroyed. Not executor.shutdown() (it
+            # destroys the executor's guard conditions right after rclpy's signal handler fired):
+            # with it, one service node in a fresh-clone CI run did not end after SIGINT and
+            # SIGTERM; without it (sessions 1-3) that was never seen
+            drain_callbacks(executor)
         if node is not None:
             close = getattr(node, "close", None)
             if close:
