@@ -87,20 +87,3 @@ def short_bag_from(bag: Path, out: Path, seconds: float, clip_id: str) -> Path:
 def short_dance_bag(tmp_path_factory) -> Path:
     return short_bag_from(REPO / "bags" / "cmu_05_02_modern_dance", tmp_path_factory.mktemp("bags") / "dance3s", 3.0,
                           "dance3s")
-
-
-# Probes closed without destroying their DDS participant (after a test SIGKILLed a node; see
-# GraphProbe.close): the interpreter's teardown of them could crash in Fast DDS, so the test
-# process ends with os._exit once pytest has reported everything.
-_EXIT_STATUS = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT_STATUS["code"] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    from retarget_ros.tools.graph_probe import exit_if_abandoned
-
-    exit_if_abandoned(_EXIT_STATUS.get("code", 0))

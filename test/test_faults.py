@@ -40,7 +40,7 @@ def test_node_killed_mid_demo_is_named_and_bag_stays_readable(short_dance_bag, t
         victim[0].kill()
         code = proc.wait(timeout=60)
     finally:
-        probe.close(destroy_participant=False)  # a node was SIGKILLed: see GraphProbe.close
+        probe.close()
         if proc.poll() is None:
             proc.kill()
     reader.join(5)
@@ -106,7 +106,7 @@ def test_service_restarted_while_client_waits_gives_timeout(long_sway, domain_id
         resp = short.call(m, timeout_s=60.0)
         assert resp.status in (0, 2), resp.message
     finally:
-        probe.close(destroy_participant=False)  # a node was SIGKILLed: see GraphProbe.close
+        probe.close()
         graph.stop()
         if replacement is not None:
             replacement.stop()
@@ -146,7 +146,7 @@ def test_player_restart_resets_downstream_and_next_clip_converts(short_dance_bag
         assert "received" not in log, "frames were lost or mixed across the restart"
         assert all(downstream.alive().values())
     finally:
-        probe.close(destroy_participant=False)  # a node was SIGKILLed: see GraphProbe.close
+        probe.close()
         for p in players:
             p.stop()
         downstream.stop()
