@@ -49,10 +49,9 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
             raise
     finally:
         if executor is not None:
-            # no callback may still run when the node is destroyed. Not executor.shutdown() (it
-            # destroys the executor's guard conditions right after rclpy's signal handler fired):
-            # with it, one service node in a fresh-clone CI run did not end after SIGINT and
-            # SIGTERM; without it (sessions 1-3) that was never seen
+            # no callback may still run when the node is destroyed. Not executor.shutdown(): not
+            # needed once spin has returned, and it destroys the executor's guard conditions right
+            # after rclpy's signal handler fired, a path the nodes never took before
             drain_callbacks(executor)
         if node is not None:
             close = getattr(node, "close", None)
