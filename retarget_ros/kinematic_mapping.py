@@ -376,8 +376,9 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
                          f"{1000 * low.squat_limited_max:.0f} mm above the scaled actor): the actor squats deeper than "
                          f"the robot's legs reach with the feet flat")
     if o.verify:
-        rep.stance_slide_max_m, rep.stance_height_max_m, rep.stance_tilt_max_rad = stance_errors(robot, motion)
-        depth = swing_floor_depth(robot, motion)
+        poses = sole_poses(robot, motion)
+        rep.stance_slide_max_m, rep.stance_height_max_m, rep.stance_tilt_max_rad = stance_errors(robot, motion, poses)
+        depth = swing_floor_depth(robot, motion, poses=poses)
         rep.swing_below_floor_max_m = float(depth.max()) if depth.size else 0.0
         rep.swing_below_floor_frames = int(np.count_nonzero(depth.max(axis=1) > SWING_FLOOR_TOL_M))
     timing["verify"] = time.perf_counter() - t0
@@ -385,34 +386,49 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     return KinematicResult(motion, rep, sup, low, up, zmp_n, lower_h, upper_h, ZmpTrajectory(zxy, rate, "human"))
 
 
-def stance_errors(robot: RobotModel, motion: RobotMotion) -> tuple[float, float, float]:
+def sole_poses(robot: RobotModel, motion: RobotMotion) -> tuple[np.ndarray, np.ndarray]:
+    """(positions (T, 2, 3), rotations (T, 2, 3, 3)) of the left and right sole centres, from
+    whole-body forward kinematics of the motion's joint angles and base (one per frame)."""
+    qf = motion.q_full_all()
+    pos = np.empty((motion.frame_count, 2, 3))
+    rot = np.empty((motion.frame_count, 2, 3, 3))
+    for t in range(motion.frame_count):
+        for k, foot in enumerate(FEET):
+            pos[t, k], rot[t, k] = robot.sole_pose(qf[t], foot)
+    return pos, rot
+
+
+def stance_errors(robot: RobotModel, motion: RobotMotion, poses=None) -> tuple[float, float, float]:
     """(max horizontal slide of a stance sole from its footprint, max |sole z| in stance, max tilt
     of a stance sole from level in rad), from whole-body forward kinematics of the motion's joint
-    angles and base."""
+    angles and base (``poses``: sole_poses, if computed already)."""
+    pos, rot = sole_poses(robot, motion) if poses is None else poses
     slide = height = tilt = 0.0
-    qf = motion.q_full_all()
     for fp in motion.footprints:
-        for t in range(fp.start_frame, fp.end_frame + 1):
-            p, R = robot.sole_pose(qf[t], fp.foot)
-            slide = max(slide, float(np.hypot(p[0] - fp.position[0], p[1] - fp.position[1])))
-            height = max(height, abs(float(p[2] - fp.position[2])))
-            tilt = max(tilt, float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+        k = FEET.index(fp.foot)
+        p = pos[fp.start_frame:fp.end_frame + 1, k]
+        R = rot[fp.start_frame:fp.end_frame + 1, k]
+        if not len(p):
+            continue
+        slide = max(slide, float(np.max(np.hypot(p[:, 0] - fp.position[0], p[:, 1] - fp.position[1]))))
+        height = max(height, float(np.max(np.abs(p[:, 2] - fp.position[2]))))
+        tilt = max(tilt, float(np.max(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))))
     return slide, height, tilt
 
 
-def swing_floor_depth(robot: RobotModel, motion: RobotMotion, ground_z: float = 0.0) -> np.ndarray:
+def swing_floor_depth(robot: RobotModel, motion: RobotMotion, ground_z: float = 0.0, poses=None) -> np.ndarray:
     """(T, 2) how far the lowest sole corner of each swing foot (left, right) is below the floor
     (m; 0 above it or in stance), from whole-body forward kinematics of the motion's joint angles
-    and base. The swing targets stay above the floor; the joint-space swing low-pass
-    (lower_body.smooth_swing_hz) and unreachable swing targets can sink the sole."""
-    qf = motion.q_full_all()
+    and base (``poses``: sole_poses, if computed already). The swing targets stay above the floor;
+    the joint-space swing low-pass (lower_body.smooth_swing_hz) and unreachable swing targets can
+    sink the sole."""
+    pos, rot = sole_poses(robot, motion) if poses is None else poses
     support = np.asarray(motion.support)
     depth = np.zeros((motion.frame_count, 2))
-    for k, (foot, bit) in enumerate((("left", LEFT), ("right", RIGHT))):
-        for t in np.flatnonzero((support & bit) == 0):
-            p, R = robot.sole_pose(qf[t], foot)
-            lowest = sole_corners_3d(p, R, robot.foot_length, robot.foot_width)[:, 2].min()
-            depth[t, k] = max(0.0, float(ground_z - lowest))
+    for k, bit in enumerate((LEFT, RIGHT)):
+        lowest = sole_corners_3d(pos[:, k], rot[:, k], robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
+        swing = (support & bit) == 0
+        depth[swing, k] = np.maximum(0.0, ground_z - lowest[swing])
     return depth
 
 

@@ -387,6 +387,11 @@ def _resolve_sinking_swing(chain, out, ep, er, targets, pelvis_R, sinking: dict,
     out[keep], ep[keep], er[keep] = q[better], ep_new[better], er_new[better]
 
 
+def _lowest_sole_z(pos: np.ndarray, R: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """(T,) height of the lowest corner of the sole rectangle at poses (T,3), (T,3,3)."""
+    return sole_corners_3d(pos, R, robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
+
+
 def leg_max_reach(robot: RobotModel, foot: str) -> float:
     """Hip-centre to sole-centre distance with the leg stretched (all leg joints zero)."""
     chain = robot.leg_chain(foot)
@@ -771,15 +776,13 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                 # swing sole clears the floor even where the actor barely lifts it (scraping
                 # swing feet trip the simulated robot); the sole's lowest point (tilted foot) counts
                 bump = 0.5 * (1.0 - np.cos(2.0 * np.pi * tau))
-                tilt = np.arccos(np.clip(np.asarray(Rs)[:, 2, 2], -1.0, 1.0))
-                lowest = pos[:, 2] - 0.5 * robot.foot_length * np.sin(tilt)
+                lowest = _lowest_sole_z(pos, Rs, robot)
                 pos[:, 2] += bump * np.maximum(o.swing_clearance_m - np.maximum(lowest, 0.0), 0.0)
             if o.swing_corners_above_floor:
                 # not in the paper: the actor's foot pitch near a contact (toe-off, heel strike) put
                 # a sole corner of the robot's flat-soled foot under the floor while its centre
                 # stayed above (FunctionalWalk, G1: 305 of 438 frames more than 5 mm under)
-                lowest = sole_corners_3d(pos, Rs, robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
-                pos[:, 2] += np.maximum(o.swing_min_height - lowest, 0.0)
+                pos[:, 2] += np.maximum(o.swing_min_height - _lowest_sole_z(pos, Rs, robot), 0.0)
             low = pos[:, 2] < o.swing_min_height
             clipped += int(low.sum())
             pos[low, 2] = o.swing_min_height

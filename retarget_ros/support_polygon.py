@@ -54,11 +54,6 @@ def sole_corners_3d(position: np.ndarray, R: np.ndarray, foot_length: float, foo
     return np.asarray(position, float)[..., None, :] + np.einsum("...ij,kj->...ki", np.asarray(R, float), local)
 
 
-def sole_corners(position: np.ndarray, quat_xyzw: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
-    """Ground-plane corners (..., 4, 2) of the sole rectangle(s), counter-clockwise seen from above."""
-    return sole_corners_3d(position, quat_to_matrix(quat_xyzw), foot_length, foot_width)[..., :2]
-
-
 GROUNDED_TOL_M = 0.005  # a sole corner this much higher than the sole's lowest one is not in contact
 
 
@@ -175,6 +170,7 @@ __all__ = [
     "motion_margin",
     "quat_to_matrix",
     "signed_margin",
-    "sole_corners",
+    "grounded_corners",
+    "sole_corners_3d",
     "support_polygon",
 ]
