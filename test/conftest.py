@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +18,42 @@ sys.path.insert(0, str(REPO))
 from retarget_ros.ros_env import ros_environment  # noqa: E402
 from retarget_ros.config import real_data_dir  # noqa: E402  (tests import it from here)
 
-# Domains 20..59 for the suite (helpers' scratch runs use others); one per test, never reused in a run.
-_DOMAINS = itertools.cycle(range(20, 60))
+# Each test run leases a block of 20 ROS domains (20-39, 40-59 or 80-99; the benches use 70-79)
+# and gives each test its own: two test runs on one machine (a fresh-clone CI run next to a
+# developer's) used to share 20-59 and see each other's nodes.
+DOMAIN_BLOCKS = (20, 40, 80)
+DOMAIN_BLOCK_SIZE = 20
+
+
+def _lease_domain_block():
+    """(first domain id, open lock file) of a block no other test run holds; the lock (flock)
+    lasts as long as this process. With every block taken, waits for the first to be free."""
+    lock_dir = Path(tempfile.gettempdir()) / "retarget_ros_test_domains"
+    lock_dir.mkdir(exist_ok=True)
+    for first in DOMAIN_BLOCKS:
+        handle = open(lock_dir / f"{first}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return first, handle
+        except BlockingIOError:
+            handle.close()
+    first = DOMAIN_BLOCKS[0]
+    print(f"every ROS domain block is held by another test run: waiting for domains {first}-{first + DOMAIN_BLOCK_SIZE - 1}")
+    handle = open(lock_dir / f"{first}.lock", "w")
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    return first, handle
+
+
+_DOMAINS = None
+_DOMAIN_LEASE = None
 
 
 @pytest.fixture
 def domain_id() -> int:
+    global _DOMAINS, _DOMAIN_LEASE
+    if _DOMAINS is None:  # leased at the first test that needs ROS, not at collection
+        first, _DOMAIN_LEASE = _lease_domain_block()
+        _DOMAINS = itertools.cycle(range(first, first + DOMAIN_BLOCK_SIZE))
     return next(_DOMAINS)
 
 
