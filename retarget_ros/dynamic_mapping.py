@@ -82,6 +82,15 @@ at rest: the first frames' CoM was unreachable and the pelvis started at 2.9 m/s
 RMS to the scaled actor G1 81 -> 36 mm, Talos 88 -> 44 mm; planned ZMP inside Talos 93.7 -> 97.8 %,
 G1 85.1 -> 84.4 %; salsa G1 performed 1.47 -> 1.97 s (bench_real_clips).
 
+Desired ZMP inside the support (``desired_zmp_inside_margin_m`` 5 mm, not in the paper): where
+the desired ZMP of either method lies outside the motion's support polygon (grounded sole corners)
+or nearer its edge than the margin, it is pulled inside first (support_polygon.pull_inside): no
+CoM can realise a ZMP outside the feet, and the pendulum BVP spreads the miss over neighbouring
+frames. Both methods put the double-support ZMP on the line between the sole centres, which
+leaves the polygon where a sole stands on an edge. Measured (bench_real_clips): planned ZMP
+inside Talos salsa 62.5 -> 67.5 %, G1 salsa 54.5 -> 55.0 %, the other clips within 0.2 %; MuJoCo
+fall times within 0.07 s. None keeps the desired ZMP as mapped.
+
 Outputs are a RobotMotion with the new pelvis xy and leg joints, ``com`` (T,3) and
 ``zmp_planned`` (the multibody ZMP of the output), plus metrics (see DynamicResult).
 
@@ -110,7 +119,7 @@ from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
-from .support_polygon import fraction_inside, signed_margin
+from .support_polygon import fraction_inside, pull_inside, signed_margin
 from .zmp_trajectory import ZmpTrajectory
 
 MIN_FRAMES = 10
@@ -124,6 +133,7 @@ ZMP_METHODS = ("projection", "nakaoka")
 class DynamicOptions:
     zmp_method: str = "projection"  # 'projection' (paper: motion.zmp_desired) | 'nakaoka' (baseline)
     padding_s: float = 3.0  # steady padding at both ends for the CoM BVP
+    desired_zmp_inside_margin_m: float | None = 0.005  # desired ZMP outside the motion's support polygon is pulled this far inside (None: as mapped; see desired_zmp)
     pin_moving_ends: bool = True  # an end whose input CoM moves faster than moving_end_speed is pinned to that CoM instead of padded steady (not in the paper; see the module doc)
     moving_end_speed: float = MOVING_END_SPEED  # m/s, mean over the first / last 0.05 s
     epsilon_m: float = 1e-4  # convergence: mean per-frame pelvis xy change in one iteration (m)
@@ -281,15 +291,26 @@ def full_configuration(motion: RobotMotion, robot) -> tuple[np.ndarray, np.ndarr
     return q, cols
 
 
-def desired_zmp(motion: RobotMotion, method: str) -> ZmpTrajectory:
+def desired_zmp(motion: RobotMotion, method: str, robot=None, inside_margin_m: float | None = None) -> ZmpTrajectory:
+    """The desired ZMP of ``method``; with ``robot`` and ``inside_margin_m``, points of frames
+    where it lies outside (or within that margin of the edge of) the motion's support polygon
+    are pulled inside (support_polygon.pull_inside). Both methods put the double-support ZMP on
+    the line between the sole centres, which leaves the polygon where a sole is on its toe edge
+    (lower_body.heel_rise)."""
     if method == "projection":
-        return motion.zmp_desired
-    if method == "nakaoka":
+        z = motion.zmp_desired
+    elif method == "nakaoka":
         from .zmp_mapping import nakaoka_zmp  # owned by the kinematic-mapping helper
 
         z = nakaoka_zmp(motion.support, motion.footprints, motion.rate_hz)
-        return z if isinstance(z, ZmpTrajectory) else ZmpTrajectory(np.asarray(z, float), motion.rate_hz, "nakaoka")
-    raise InputError(f"unknown zmp_method '{method}' (known: {', '.join(ZMP_METHODS)})")
+        z = z if isinstance(z, ZmpTrajectory) else ZmpTrajectory(np.asarray(z, float), motion.rate_hz, "nakaoka")
+    else:
+        raise InputError(f"unknown zmp_method '{method}' (known: {', '.join(ZMP_METHODS)})")
+    if robot is None or inside_margin_m is None:
+        return z
+    xy, moved = pull_inside(z.xy, motion.left_foot_position, motion.left_foot_quat, motion.right_foot_position,
+                            motion.right_foot_quat, motion.support, robot.foot_length, robot.foot_width, inside_margin_m)
+    return replace(z, xy=xy) if moved.any() else z
 
 
 class _Kinematics:
@@ -814,7 +835,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     validate_motion(motion, robot)
     rate = float(motion.rate_hz)
     T = motion.frame_count
-    zd = desired_zmp(motion, opt.zmp_method)
+    zd = desired_zmp(motion, opt.zmp_method, robot, opt.desired_zmp_inside_margin_m)
     p_des = np.asarray(zd.xy, float)
     if p_des.shape != (T, 2):
         raise InputError(f"desired ZMP ({opt.zmp_method}) has shape {p_des.shape}, expected ({T}, 2)")

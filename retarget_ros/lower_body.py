@@ -63,6 +63,9 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   unreachable swing targets (leg kicked beyond the hip limits) the IK jumps between nearest
   reachable poses (thousands of rad/s^2). The swing sole then differs from the Eq. 2 path
   (it was unreachable there anyway); ``smooth_swing_only_unreachable`` limits it to those frames.
+  The low-pass flattens the knee's swing excursion, so the sole can sink under the floor;
+  ``swing_lift_sunk_soles`` (on) raises such soles back in Cartesian space
+  (:func:`_lift_sunk_swing_soles`).
 * ``swing_rot_weight`` 0.05 m/rad: a SWING frame whose sole the leg cannot reach and that the IK
   (orientation weight ROT_WEIGHT 0.3 m/rad) leaves more than 5 mm below its target is re-solved
   with this orientation weight, kept if the sole sinks less (:func:`leg_ik_trajectory`; all such
@@ -83,7 +86,8 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   it 14 cm). G1 planned multibody ZMP inside: modern dance 66.3 -> 69.7 %, FunctionalWalk
   74.6 -> 84.3 %, salsa 56.6 -> 57.2 %; Talos within 2 % either way.
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
-  ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
+  ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix),
+  ``heel_rise_s`` (the trailing sole pivots on its toe edge before a lift-off, :func:`heel_rise`).
 """
 
 from __future__ import annotations
@@ -116,6 +120,7 @@ from .support_polygon import sole_corners_3d
 
 REACHED_POS_M, REACHED_ROT_RAD = 1e-3, 1e-2  # a stance sole this close to its target counts as met
 SWING_LOW_TOL = 0.005  # m: a swing sole this far below its target gets the swing_rot_weight re-solve
+LIFT_MAX_IK_MISS_M = 0.02  # m: swing frames whose IK missed the target by more are not lifted
 ROT_WEIGHT = 0.3  # m per rad in the leg IK: unreachable poses give up orientation before position
 CONTINUITY = 0.02  # m per rad: how much better a restarted (far-away) leg solution must be
 BRANCH_JUMP = 0.1  # rad at 100 Hz: a batched leg solution this far from the previous frame's is re-solved warm-started
@@ -392,6 +397,61 @@ def _lowest_sole_z(pos: np.ndarray, R: np.ndarray, robot: RobotModel) -> np.ndar
     return sole_corners_3d(pos, R, robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
 
 
+def heel_rise(foot_pos: np.ndarray, foot_R: np.ndarray, own_idx: np.ndarray, other_idx: np.ndarray,
+              human_R: np.ndarray, rate_hz: float, foot_length: float, window_s: float, max_angle: float,
+              max_rate: float = np.inf) -> np.ndarray:
+    """In place, one foot's stance frames: in the double support before each lift-off (the other
+    foot down), over at most its last ``window_s``, the sole pivots about its toe edge up to the
+    actor's heel-rise angle at the lift-off (pitch of the actor's foot below level, at most
+    ``max_angle``, and at most what a smoothstep reaches in that double support with a peak pivot
+    rate of ``max_rate``, rad/s), eased in by a smoothstep. Returns (T,) the pivot angle (rad, 0
+    where flat).
+
+    Not in the paper (its stance feet stay flat). With the foot flat, the trailing leg of a long
+    stride straightens towards its full reach until the lift-off, its knee extending faster and
+    faster, then reverses at once (FunctionalWalk, G1: 12 rad/s within 10 ms, a planned-ZMP spike
+    of metres, and in MuJoCo a kick of the trailing leg that throws the robot forward). Only in
+    double support: a single stance foot on its toe edge leaves no support area.
+
+    Off by default (``heel_rise_s`` 0): measured (0.15 s, bench_real_clips) the walk's knee
+    reversal goes and its plan's CoM stays with the simulated one through the first double
+    support, but G1 FunctionalWalk falls at 0.80 s instead of 0.68 s only, the G1 modern dance
+    at 2.27 s instead of 5.71 s, and the planned ZMP inside moves within -2..+5 % (salsa up,
+    modern down)."""
+    from .support_phases import runs
+
+    T = len(own_idx)
+    angle = np.zeros(T)
+    n_max = int(round(window_s * rate_hz))
+    toe = np.array([0.5 * foot_length, 0.0, 0.0])
+    for a, b in runs(own_idx >= 0):
+        if b >= T - 1 or n_max < 2:
+            continue  # the clip ends in this stance: no lift-off
+        start = b
+        while start > a and b - start + 1 < n_max and other_idx[start - 1] >= 0:
+            start -= 1
+        if other_idx[start] < 0:
+            continue  # no double support before this lift-off
+        n = b - start + 1
+        if n < 2:
+            continue
+        frames = np.arange(start, b + 1)
+        # a smoothstep over n frames peaks at 1.5 x its mean rate
+        target = float(np.clip(np.arcsin(np.clip(-human_R[b + 1, 2, 0], -1.0, 1.0)), 0.0,
+                               min(max_angle, max_rate * n / rate_hz / 1.5)))
+        theta = smoothstep((np.arange(n) + 1.0) / n) * target
+        for t, th in zip(frames, theta):
+            if th < 1e-4:
+                continue
+            c, s_ = np.cos(th), np.sin(th)
+            R = foot_R[t] @ np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
+            toe_w = foot_pos[t] + foot_R[t] @ toe
+            foot_pos[t] = toe_w - R @ toe
+            foot_R[t] = R
+            angle[t] = th
+    return angle
+
+
 def leg_max_reach(robot: RobotModel, foot: str) -> float:
     """Hip-centre to sole-centre distance with the leg stretched (all leg joints zero)."""
     chain = robot.leg_chain(foot)
@@ -418,6 +478,9 @@ class LowerBodyOptions:
     max_reach_fraction: float = 0.93  # of the stretched hip->sole distance; pelvis lowered beyond
     lowering_smooth_s: float = 0.3  # window for smoothing the pelvis lowering
     swing_min_height: float = 0.0  # swing soles are kept at least this high (m above the floor)
+    heel_rise_s: float = 0.0  # in the double support before a lift-off, at most this long, the sole pivots about its toe edge as the actor's heel rises (0: off; see heel_rise)
+    heel_rise_max_rad: float = 0.5
+    heel_rise_max_rate: float = 4.0  # rad/s: peak pivot rate (a short double support gets a smaller heel rise)
     swing_corners_above_floor: bool = True  # a tilted swing sole is raised until its lowest corner is at swing_min_height
     swing_clearance_m: float | None = None  # (measured: no fewer falls, so off) mid-swing clearance of the sole's lowest point, added as a smooth bump (None/0: off)
     swing_fade: float = 0.25  # fraction of the swing over which the actor's path shape fades in/out
@@ -455,7 +518,8 @@ class LowerBodyOptions:
     smooth_swing_hz: float | None = 2.0  # zero-phase low-pass of the swing legs' joint angles (stance frames untouched)
     smooth_swing_only_unreachable: bool = False  # True: only around swing frames whose target the leg cannot reach (a low-pass of every swing flattens short steps' foot clearance)
     smooth_swing_ramp_s: float = 0.2  # the swing angles are matched to the stance angles at lift-off / touch-down over this time
-    swing_keep_sole_height: bool = False  # blend the low-passed swing angles back to the IK's where they sink the sole (off: measured worse, see _keep_swing_sole_height)
+    swing_lift_sunk_soles: bool = False  # low-passed swing soles below the floor are raised back above it in Cartesian space (off: it costs planned ZMP; see _lift_sunk_swing_soles)
+    swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
 
 
 @dataclass
@@ -498,7 +562,7 @@ class LowerBodyResult:
     step_clamped_footprints: int = 0  # footprints moved closer to the other foot (max_step_lateral / max_step_forward)
     squat_limited_frames: int = 0  # frames whose pelvis was kept above min_pelvis_height_fraction (actor squats deeper)
     squat_limited_max: float = 0.0  # m: the largest such raise
-    swing_unsmoothed_frames: int = 0  # swing frames whose low-passed angles sank the sole: blended back to the IK's
+    swing_lifted_frames: int = 0  # swing frames whose low-passed sole was lifted back above the floor
     stance_replanted_frames: int = 0  # stance frames re-solved position first (plant_stance_feet): the sole tilts there
 
 
@@ -704,6 +768,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     clipped = 0
     yaw_clamped = 0
     tilt_capped = 0
+    heel_angle = {f: np.zeros(T) for f in FEET}
     for f in FEET:
         other = "right" if f == "left" else "left"
         idx = fp_idx[f]
@@ -711,6 +776,9 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             frames = np.flatnonzero(idx == i)
             foot_pos[f][frames] = r_fps[i].position
             foot_R[f][frames] = rot_z(r_fps[i].yaw)
+        if o.heel_rise_s > 0:
+            heel_angle[f] = heel_rise(foot_pos[f], foot_R[f], idx, fp_idx[other], human.foot_R[f], rate_hz,
+                                      robot.foot_length, o.heel_rise_s, o.heel_rise_max_rad, o.heel_rise_max_rate)
         sgn = 1.0 if f == "left" else -1.0
         for a, b in runs(idx < 0):
             frames = np.arange(a, b + 1)
@@ -976,39 +1044,100 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
                     continue
             q_smooth = smooth_swing_joints(res.leg_q[f], stance[f], rate_hz, o.smooth_swing_hz,
                                            o.smooth_swing_ramp_s, ch.q_lower, ch.q_upper, where)
-            if o.swing_keep_sole_height:
-                q_smooth, lifted = _keep_swing_sole_height(robot, f, q_smooth, res.leg_q[f], res, stance[f], rate_hz)
-                res.swing_unsmoothed_frames += lifted
+            if o.swing_lift_sunk_soles:
+                q_smooth, lifted = _lift_sunk_swing_soles(robot, f, q_smooth, res, stance[f], rate_hz, o)
+                res.swing_lifted_frames += lifted
             res.leg_q[f] = q_smooth
 
 
-def _keep_swing_sole_height(robot: RobotModel, foot: str, q_smooth: np.ndarray, q_ik: np.ndarray,
-                            res: LowerBodyResult, stance: np.ndarray, rate_hz: float,
-                            tol: float = SWING_LOW_TOL, sigma_s: float = 0.03) -> tuple[np.ndarray, int]:
-    """The low-passed swing angles, blended back towards the leg IK's ``q_ik`` (smooth window)
-    wherever they put the sole more than ``tol`` lower than the IK did. A joint-space low-pass
-    flattens the knee and hip excursions of a swing, so the sole sank below the floor (20-30 mm
-    in every step of FunctionalWalk on the G1). Off by default: measured on the real clips it made
-    every plan and no performance better (planned ZMP inside, G1: walk 84 -> 39 %, modern 92 ->
-    86 %, salsa 55 -> 44 %; Talos modern falls at 4.6 s instead of 6.0 s): the flattened swing
-    is also a slower one, whose leg accelerations move the multibody ZMP less (and, probably, a
-    sole grazing the floor in simulation acts as extra support). The sinking is reported instead
-    (``swing_below_floor_max_m``). Returns (angles, frames blended)."""
+def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, res: LowerBodyResult,
+                           stance: np.ndarray, rate_hz: float, o: LowerBodyOptions, rounds: int = 3) -> tuple[np.ndarray, int]:
+    """The low-passed swing angles with the sole raised back above the floor in Cartesian space:
+    where the lowest corner of a swing sole (forward kinematics of ``q_smooth``) is below
+    ``swing_min_height``, the sole pose of the low-passed motion is lifted by a smooth bump (the
+    deficit, widened by a running maximum and a Gaussian of ``swing_lift_sigma_s``, so the lift
+    has no kinks) and the leg re-solved from the low-passed angles, so the low-passed timing
+    stays. A joint-space low-pass flattens the knee and hip excursions of a swing: the soles sank
+    below the floor (FunctionalWalk, G1: 252 of 438 frames more than 5 mm, down to 6.7 cm),
+    which in MuJoCo is a swing foot striking the floor. Blending back to the IK's angles
+    instead (tried) brought back the knee reversal at every lift-off that the low-pass removes
+    (planned ZMP inside, G1: walk 84 -> 39 %, modern 92 -> 86 %).
+
+    The lift grows from zero at the contacts and where the IK missed the swing target by more
+    than LIFT_MAX_IK_MISS_M, and is blended back where it would add a joint-velocity violation.
+
+    Off by default: measured (bench_real_clips, on vs off) it takes FunctionalWalk's G1 swing
+    frames more than 5 mm under the floor from ~215 to 22 (100 Hz; the rest are the last swing,
+    out of reach) with no velocity violation added, but the planned multibody ZMP inside drops
+    (G1: walk 91.0 -> 71.3 %, modern 91.7 -> 87.0 %, salsa 55.0 -> 51.9 %; Talos: modern 94.2 ->
+    91.8 %, salsa 67.5 -> 59.3 %; the lifted swing's accelerations), while MuJoCo falls move
+    within -0.2..+0.3 s (Talos walk 0.72 -> 0.91 s, G1 modern 5.73 -> 5.96 s, Talos modern
+    6.12 -> 5.93 s). Returns (angles, frames lifted)."""
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+    chain = robot.leg_chain(foot)
+    bc = batch_chain(chain)
+    pel = np.asarray(res.pelvis_pos, float)
+    Rp = np.asarray(res.pelvis_R, float)
+    RpT = np.swapaxes(Rp, 1, 2)
+    swing = ~np.asarray(stance, bool)
+    sigma = max(1.0, o.swing_lift_sigma_s * rate_hz)
+    width = 2 * int(np.ceil(2 * sigma)) + 1
+    q = np.array(q_smooth, float)
+    lifted = np.zeros(len(q), bool)
+    # the lift grows from 0 at a contact over swing_lift_sigma_s: a lift that starts at once at the
+    # first swing frame is a step in the sole height (knee 3-4 x v_max at every lift-off)
+    from .support_phases import runs
+
+    # not where the leg IK missed the swing target by far: that nearest pose is the low-pass's to
+    # smooth (lifting it sent the IK to another branch: FunctionalWalk's last swing, 14 cm out of
+    # reach, knee 2.4 -> -0.1 rad in one frame)
+    liftable = swing & (np.asarray(res.leg_position_error[foot], float) < LIFT_MAX_IK_MISS_M)
+    ease = np.zeros(len(q))
+    for a, b in runs(liftable):
+        k = np.arange(a, b + 1)
+        dist = np.minimum(k - a + 1 if a > 0 else np.inf, b + 1 - k if b < len(q) - 1 else np.inf)
+        ease[a:b + 1] = smoothstep(np.minimum(dist / sigma, 1.0))
+    for _ in range(rounds):
+        p_loc, R_loc = bc.pose(q, "sole")
+        p_w = pel + np.einsum("tij,tj->ti", Rp, p_loc)
+        R_w = Rp @ R_loc
+        deficit = np.where(liftable, np.maximum(o.swing_min_height - _lowest_sole_z(p_w, R_w, robot), 0.0), 0.0)
+        if deficit.max() < 1e-4:
+            break
+        bump = gaussian_filter1d(maximum_filter1d(deficit, width, mode="nearest"), sigma, mode="nearest")
+        bump = ease * np.maximum(bump, deficit)
+        rows = np.flatnonzero(bump > 1e-5)
+        target = p_w[rows].copy()
+        target[:, 2] += bump[rows]
+        p_t = np.einsum("tij,tj->ti", RpT[rows], target - pel[rows])
+        q[rows] = _pose_ik_frames(chain, p_t, R_loc[rows], q[rows], 1e-4, 1e-3, 30, o.swing_rot_weight or ROT_WEIGHT)[0]
+        lifted[rows] = True
+    return _within_velocity_limits(q, q_smooth, chain.v_max * (1.0 / rate_hz), sigma), int(lifted.sum())
+
+
+def _within_velocity_limits(q: np.ndarray, q_base: np.ndarray, step_max: np.ndarray, sigma: float,
+                            rounds: int = 6) -> np.ndarray:
+    """``q`` blended back towards ``q_base`` (smooth windows) where its per-frame joint steps
+    exceed ``step_max`` and those of ``q_base`` do not: a correction of ``q_base`` may slow, but
+    never add, a velocity-limit violation."""
     from scipy.ndimage import gaussian_filter1d
 
-    bc = batch_chain(robot.leg_chain(foot))
-    up = np.asarray(res.pelvis_R, float)[:, 2, :]  # world z in the pelvis (chain root) frame
-    height = lambda q: np.einsum("ti,ti->t", bc.pose(q, "sole")[0], up)  # noqa: E731
-    h_ik = height(q_ik)
-    q, w = q_smooth, np.zeros(len(q_ik))
-    for _ in range(4):
-        sunk = ~stance & (height(q) < h_ik - tol)
-        if not sunk.any():
+    base_over = np.zeros(len(q), bool)
+    base_over[1:] = np.any(np.abs(np.diff(q_base, axis=0)) > step_max, axis=1)
+    weight = np.ones(len(q))
+    out = q
+    for _ in range(rounds):
+        over = np.zeros(len(q), bool)
+        over[1:] = np.any(np.abs(np.diff(out, axis=0)) > step_max, axis=1)
+        over &= ~base_over
+        if not over.any():
             break
-        window = np.clip(gaussian_filter1d(sunk.astype(float), max(1.0, sigma_s * rate_hz), mode="nearest") * 3.0, 0, 1)
-        w = np.maximum(w, np.maximum(window, sunk))
-        q = (1.0 - w)[:, None] * q_smooth + w[:, None] * q_ik
-    return q, int(np.sum(w > 1e-3))
+        over[:-1] |= over[1:]  # both frames of a step
+        dip = np.clip(gaussian_filter1d(over.astype(float), sigma, mode="nearest") * 3.0, 0.0, 1.0)
+        weight = weight * (1.0 - 0.5 * np.maximum(dip, over))
+        out = q_base + weight[:, None] * (q - q_base)
+    return out
 
 
 def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutoff_hz: float, ramp_s: float,

@@ -112,6 +112,57 @@ def signed_margin(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_q
     return margin
 
 
+def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_quat, support,
+                foot_length: float, foot_width: float, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(points, moved mask): each frame's point that lies less than ``margin_m`` inside its
+    support polygon is moved to the nearest point of the polygon's boundary and from there
+    towards the polygon's centroid until it is ``margin_m`` inside (at most to the centroid).
+    Flight frames and frames already inside keep their points."""
+    p = np.array(points_xy, float).reshape(-1, 2)
+    margin = signed_margin(p, left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    moved = np.isfinite(margin) & np.isfinite(p).all(axis=1) & (margin < margin_m)
+    if not moved.any():
+        return p, moved
+    V, _ = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    for t in np.flatnonzero(moved):
+        hull = convex_hull(V[t])
+        centroid = hull.mean(axis=0)
+        if len(hull) == 1:
+            p[t] = hull[0]
+            continue
+        a, b = hull, np.roll(hull, -1, axis=0)
+        e = b - a
+        s = np.clip(np.einsum("ij,ij->i", p[t] - a, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-18), 0.0, 1.0)
+        near = a + s[:, None] * e
+        q = near[np.argmin(np.linalg.norm(near - p[t], axis=1))]
+        # then towards the centroid, the least way that meets the margin (bisection: the margin
+        # is concave along a line through a convex polygon); at most to the centroid
+        to_c = centroid - q
+        if len(hull) < 3:  # a line contact (a sole on its edge): no area to keep a margin in
+            p[t] = q
+            continue
+        if _hull_margin(centroid, hull) <= margin_m:
+            p[t] = centroid
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, hull) >= margin_m else (mid, hi)
+        p[t] = q + hi * to_c
+    return p, moved
+
+
+def _hull_margin(p: np.ndarray, hull: np.ndarray) -> float:
+    """Signed distance of ``p`` to a counter-clockwise convex polygon (k >= 3) or segment."""
+    a, b = hull, np.roll(hull, -1, axis=0)
+    e = b - a
+    if len(hull) < 3:
+        s = np.clip(float((p - a[0]) @ e[0]) / max(float(e[0] @ e[0]), 1e-18), 0.0, 1.0)
+        return -float(np.linalg.norm(p - (a[0] + s * e[0])))
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+    return float(np.min(np.einsum("ij,ij->i", n, p[None] - a)))
+
+
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
     """Share of the supported (non-NaN) frames whose margin is >= ``min_margin_m``."""
     m = np.asarray(margin, float)
@@ -168,6 +219,7 @@ __all__ = [
     "convex_hull",
     "fraction_inside",
     "motion_margin",
+    "pull_inside",
     "quat_to_matrix",
     "signed_margin",
     "grounded_corners",

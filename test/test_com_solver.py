@@ -135,8 +135,10 @@ def test_moving_start_is_pinned_in_the_dynamic_mapping():
 
     g1 = RobotModel.load("g1")
     motion = synthetic_sway_motion(g1, duration_s=3.0, rate_hz=RATE, amplitude=0.03, ramp_s=0.0)
-    pinned = map_dynamic(motion, g1, DynamicOptions())
-    steady = map_dynamic(motion, g1, DynamicOptions(pin_moving_ends=False))
+    # the desired ZMP as the clip has it (the end frames' cart-table ZMP far outside the feet is
+    # not pulled inside the support), so the comparison shows the pinning alone
+    pinned = map_dynamic(motion, g1, DynamicOptions(desired_zmp_inside_margin_m=None))
+    steady = map_dynamic(motion, g1, DynamicOptions(pin_moving_ends=False, desired_zmp_inside_margin_m=None))
     print(pinned.summary(), "|", steady.summary())
     assert any("starts in motion" in m for m in pinned.messages)
     assert not any("in motion" in m for m in steady.messages)

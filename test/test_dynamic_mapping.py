@@ -18,7 +18,7 @@ from retarget_ros.errors import InputError
 from retarget_ros.footprint import DOUBLE, FLIGHT, LEFT, RIGHT
 from retarget_ros.multibody_zmp import finite_difference_velocities, multibody_zmp
 from retarget_ros.robot_model import RobotModel
-from retarget_ros.support_polygon import fraction_inside, signed_margin, support_polygon
+from retarget_ros.support_polygon import fraction_inside, pull_inside, signed_margin, support_polygon
 
 RATE = 100.0
 
@@ -90,15 +90,19 @@ def _seg_dist(p, a, b):
     return np.linalg.norm(p - (a + t * ab))
 
 
-def test_signed_margin_matches_brute_force():
-    rng = np.random.default_rng(0)
-    T = 300
+def _random_feet_and_points(seed: int, T: int):
+    """Feet near y = +-0.1 turned at random, random support codes and points around them."""
+    rng = np.random.default_rng(seed)
     lp = np.column_stack([rng.normal(0, .05, T), 0.1 + rng.normal(0, .05, T), np.zeros(T)])
     rp = np.column_stack([rng.normal(0, .05, T), -0.1 + rng.normal(0, .05, T), np.zeros(T)])
     lq = Rotation.from_euler("z", rng.uniform(-1, 1, (T, 1))).as_quat()
     rq = Rotation.from_euler("z", rng.uniform(-1, 1, (T, 1))).as_quat()
-    sup = rng.integers(0, 4, T)
-    pts = rng.normal(0, 0.15, (T, 2))
+    return lp, lq, rp, rq, rng.integers(0, 4, T), rng.normal(0, 0.15, (T, 2))
+
+
+def test_signed_margin_matches_brute_force():
+    T = 300
+    lp, lq, rp, rq, sup, pts = _random_feet_and_points(0, T)
     m = signed_margin(pts, lp, lq, rp, rq, sup, 0.2, 0.08)
     for t in range(T):
         H = support_polygon(lp[t], lq[t], rp[t], rq[t], sup[t], 0.2, 0.08)
@@ -121,6 +125,26 @@ def test_margin_simple_cases():
     # left only: the midpoint is 0.08 outside the left sole (its edge at y = 0.08)
     assert signed_margin(np.array([[0, 0]]), lp, qi, rp, qi, one(LEFT), 0.2, 0.04)[0] == pytest.approx(-0.08)
     assert signed_margin(np.array([[0, -0.1]]), lp, qi, rp, qi, one(RIGHT), 0.2, 0.04)[0] == pytest.approx(0.02)
+
+
+def test_pull_inside_moves_only_outside_points_to_the_margin():
+    """Points outside (or nearer the edge than the margin) land the margin inside; points well
+    inside and flight frames are untouched; a sole on its toe edge supports only along that edge."""
+    lp, lq, rp, rq, sup, pts = _random_feet_and_points(1, 200)
+    before = signed_margin(pts, lp, lq, rp, rq, sup, 0.2, 0.08)
+    out, moved = pull_inside(pts, lp, lq, rp, rq, sup, 0.2, 0.08, margin_m=0.005)
+    after = signed_margin(out, lp, lq, rp, rq, sup, 0.2, 0.08)
+    assert moved.sum() > 20 and np.array_equal(moved, np.isfinite(before) & (before < 0.005))
+    np.testing.assert_array_equal(out[~moved], pts[~moved])
+    assert np.all(after[moved] >= 0.005 - 1e-9)
+    # toe edge: a left sole pitched 0.3 rad about its toe (heel up), single support
+    th = 0.3
+    toe = np.array([0.1, 0.0, 0.0])
+    R = Rotation.from_euler("y", th).as_matrix()
+    pos = (toe - R @ toe)[None]
+    q = Rotation.from_matrix(R).as_quat()[None]
+    centre, _ = pull_inside(np.zeros((1, 2)), pos, q, rp[:1], rq[:1], np.array([LEFT]), 0.2, 0.08, margin_m=0.0)
+    assert centre[0, 0] == pytest.approx(0.1, abs=1e-9)  # on the toe edge, not at the sole centre
 
 
 # ---------------------------------------------------------------- dynamic mapping
@@ -282,11 +306,12 @@ def test_batched_mapping_equals_the_pinocchio_reference(g1):
 
 
 def test_reach_relief_trial_clearly_behind_is_given_up_early(g1):
-    # the ZMP swings far beyond the feet: the legs cannot carry the CoM there, a lowered pelvis
-    # does not help either; the trial is given up after 4 iterations and the result is the same
+    # the ZMP swings far beyond the feet (kept there: not pulled inside the support): the legs
+    # cannot carry the CoM there, a lowered pelvis does not help either; the trial is given up
+    # after 4 iterations and the result is the same
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE, amplitude=2.5)
-    early = map_dynamic(motion, g1, DynamicOptions())
-    full = map_dynamic(motion, g1, DynamicOptions(reach_relief_check_iterations=0))
+    early = map_dynamic(motion, g1, DynamicOptions(desired_zmp_inside_margin_m=None))
+    full = map_dynamic(motion, g1, DynamicOptions(reach_relief_check_iterations=0, desired_zmp_inside_margin_m=None))
     assert full.com_unreached_frames > 0 and len(early.com_unreached_per_iteration) == early.iterations
     assert any("given up after 4 iterations" in m for m in early.messages)
     assert any("not kept" in m and "given up" not in m for m in full.messages)

@@ -625,21 +625,23 @@ def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
     assert planted.report.position_limit_violations == 0
 
 
-def test_swing_low_pass_sinks_the_walk_swing_and_the_height_guard_lifts_it(real_landmarks):
+def test_swing_low_pass_sinks_the_walk_swing_and_the_cartesian_lift_raises_it(real_landmarks):
     """The joint-space swing low-pass (smooth_swing_hz) flattens FunctionalWalk's swings on the G1
-    until the sole corners go below the floor; the report counts those frames, and the optional
-    swing_keep_sole_height blend (off by default: it measured worse downstream) removes most of
-    them (the deepest frames are unreachable swing targets, which it does not change)."""
+    until the sole corners go below the floor; without the lift the report counts many such
+    frames, with the Cartesian lift (swing_lift_sunk_soles, off by default: it costs planned ZMP)
+    most low-passed soles are raised back above the floor, and no joint-velocity violation is
+    added."""
     from dataclasses import replace
 
     if "functional_walk" not in real_landmarks:
         pytest.skip("functional_walk missing")
     lm, zmp = real_landmarks["functional_walk"]
     robot = RobotModel.load("g1")
-    default = map_kinematic(lm, robot, zmp, KinematicOptions(clip="walk"))
     opts = KinematicOptions(clip="walk")
-    guarded = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, swing_keep_sole_height=True)))
-    print(f"default: {default.report.summary()}\nguarded: {guarded.report.summary()}")
-    assert default.report.swing_below_floor_frames > 50
-    assert guarded.lower.swing_unsmoothed_frames > 0
-    assert guarded.report.swing_below_floor_frames < 0.5 * default.report.swing_below_floor_frames
+    sunk = map_kinematic(lm, robot, zmp, opts)
+    lifted = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, swing_lift_sunk_soles=True)))
+    print(f"lifted: {lifted.report.summary()}\nsunk: {sunk.report.summary()}")
+    assert sunk.report.swing_below_floor_frames > 50
+    assert lifted.lower.swing_lifted_frames > 0
+    assert lifted.report.swing_below_floor_frames < 0.25 * sunk.report.swing_below_floor_frames
+    assert lifted.report.velocity_limit_violations <= sunk.report.velocity_limit_violations
