@@ -119,7 +119,8 @@ def _orientation_solve(chain, key, R_t, q, lo, hi, iters, damping):
 
 def _arm_solve(chain, w_t, e_t, R_t, q, lo, hi, iters, o: UpperBodyOptions, smoothing: float):
     # straight on pinocchio (a private Data, the chain's universe frame): the targets move to that
-    # frame once, which leaves every residual, H and g as they are in the chain's root frame
+    # frame once, which leaves every residual, H and g as they are in the chain's root frame;
+    # ndarray.dot rather than @: the same products with less call overhead on these small arrays
     bc = batch_chain(chain)
     model, data = bc.model, bc.data
     fw, fe, fh = bc.frame_ids["wrist"], bc.frame_ids["elbow"], bc.frame_ids["hand"]
@@ -137,15 +138,15 @@ def _arm_solve(chain, w_t, e_t, R_t, q, lo, hi, iters, o: UpperBodyOptions, smoo
         ee = e_t - pin.updateFramePlacement(model, data, fe).translation
         Jw = pin.getFrameJacobian(model, data, fw, pin.LOCAL_WORLD_ALIGNED)[:3]
         Je = pin.getFrameJacobian(model, data, fe, pin.LOCAL_WORLD_ALIGNED)[:3]
-        H = ww * (Jw.T @ Jw) + we * (Je.T @ Je) + reg
-        g = ww * (Jw.T @ ew) + we * (Je.T @ ee) - smoothing * (q - q_prev)
-        cost = ww * (ew @ ew) + we * (ee @ ee)
+        H = ww * Jw.T.dot(Jw) + we * Je.T.dot(Je) + reg
+        g = ww * Jw.T.dot(ew) + we * Je.T.dot(ee) - smoothing * (q - q_prev)
+        cost = ww * ew.dot(ew) + we * ee.dot(ee)
         if hand:
-            er = pin.log3(R_t @ pin.updateFramePlacement(model, data, fh).rotation.T)
+            er = pin.log3(R_t.dot(pin.updateFramePlacement(model, data, fh).rotation.T))
             Jr = pin.getFrameJacobian(model, data, fh, pin.LOCAL_WORLD_ALIGNED)[3:]
-            H += wr * (Jr.T @ Jr)
-            g += wr * (Jr.T @ er)
-            cost += wr * (er @ er)
+            H += wr * Jr.T.dot(Jr)
+            g += wr * Jr.T.dot(er)
+            cost += wr * er.dot(er)
         if cost < 1e-12:
             break
         q = q + _box_ls(H, g, lo - q, hi - q)
