@@ -110,7 +110,7 @@ from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
-from .support_polygon import fraction_inside, signed_margin
+from .support_polygon import fraction_inside, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
 MIN_FRAMES = 10
@@ -1056,10 +1056,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 "right_foot_position": sole_pos[1], "right_foot_quat": sole_quat[1]}
     out = replace(motion, q_joints=q_joints, pelvis_position=q[:, 0:3].copy(), com=com_out, zmp_planned=zmp_planned,
                   zmp_desired=ZmpTrajectory(p_des.copy(), rate, zd.method or opt.zmp_method, zd.ground_z), **feet)
-    margin = signed_margin(p_mb, sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
-                           motion.support, robot.foot_length, robot.foot_width)
-    margin_des = signed_margin(p_des, sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
-                               motion.support, robot.foot_length, robot.foot_width)
+    margin, margin_des = signed_margins([p_mb, p_des], sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
+                                        motion.support, robot.foot_length, robot.foot_width)
     supported = np.asarray(motion.support) != FLIGHT
     e = np.linalg.norm(p_mb - p_des, axis=1)
     ok = supported & np.isfinite(e)

@@ -86,7 +86,13 @@ def _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_le
 def signed_margin(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_quat, support,
                   foot_length: float, foot_width: float) -> np.ndarray:
     """(T,) signed distance (m) of each frame's point to that frame's support polygon."""
-    p = np.asarray(points_xy, float).reshape(-1, 2)
+    return signed_margins([points_xy], left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)[0]
+
+
+def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, support,
+                   foot_length: float, foot_width: float) -> list[np.ndarray]:
+    """:func:`signed_margin` of several (T,2) point sets on the same feet: the polygons and their
+    edge normals are built once."""
     V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
     _, K, _ = V.shape
     i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
@@ -96,20 +102,25 @@ def signed_margin(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_q
     edge_ok = ln[..., 0] > 1e-9
     n = n / np.where(ln > 1e-9, ln, 1.0)
     n = np.concatenate([n, -n], axis=1)
-    ok = np.concatenate([edge_ok, edge_ok], axis=1)
-    d = p[:, None, :] - V  # vertex -> point directions
-    ld = np.linalg.norm(d, axis=-1, keepdims=True)
-    d_ok = ld[..., 0] > 1e-12
-    d = d / np.where(ld > 1e-12, ld, 1.0)
-    dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
-    ok = np.concatenate([ok, d_ok], axis=1)
-    h = (dirs @ np.swapaxes(V, 1, 2)).max(axis=2)  # support function h_K(n)
-    val = h - (dirs @ p[:, :, None])[:, :, 0]
-    val = np.where(ok, val, np.inf)
-    margin = val.min(axis=1)
-    # a point on a vertex exactly: only edge directions; fine. Flight: undefined.
-    margin[flight] = np.nan
-    return margin
+    n_ok = np.concatenate([edge_ok, edge_ok], axis=1)
+    Vt = np.swapaxes(V, 1, 2)
+    out = []
+    for points in points_xy:
+        p = np.asarray(points, float).reshape(-1, 2)
+        d = p[:, None, :] - V  # vertex -> point directions
+        ld = np.linalg.norm(d, axis=-1, keepdims=True)
+        d_ok = ld[..., 0] > 1e-12
+        d = d / np.where(ld > 1e-12, ld, 1.0)
+        dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
+        ok = np.concatenate([n_ok, d_ok], axis=1)
+        h = (dirs @ Vt).max(axis=2)  # support function h_K(n)
+        val = h - (dirs @ p[:, :, None])[:, :, 0]
+        val = np.where(ok, val, np.inf)
+        margin = val.min(axis=1)
+        # a point on a vertex exactly: only edge directions; fine. Flight: undefined.
+        margin[flight] = np.nan
+        out.append(margin)
+    return out
 
 
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
@@ -170,6 +181,7 @@ __all__ = [
     "motion_margin",
     "quat_to_matrix",
     "signed_margin",
+    "signed_margins",
     "grounded_corners",
     "sole_corners_3d",
     "support_polygon",
