@@ -36,6 +36,18 @@ def clip_sources() -> dict:
     return out
 
 
+def clip_runs(robots: str, clips: str):
+    """(robot, clip, source) for each robot and clip of the comma-separated lists; clips without
+    data are reported and skipped."""
+    sources = clip_sources()
+    for robot in robots.split(","):
+        for clip in clips.split(","):
+            if clip not in sources:
+                print(f"{clip}: no data (../shared/data not found), skipped")
+                continue
+            yield robot, clip, sources[clip]
+
+
 def performed(p) -> str:
     state = f"falls at {p.fall_time:.2f} s" if p.fell else "no fall"
     return f"{state}, {100 * p.zmp_inside_fraction:.1f} %, {1e3 * p.zmp_rms:.0f} mm"
@@ -49,28 +61,23 @@ def main() -> int:
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
 
-    sources = clip_sources()
     rows = []
-    for robot in args.robots.split(","):
-        for clip in args.clips.split(","):
-            if clip not in sources:
-                print(f"{clip}: no data (../shared/data not found), skipped")
-                continue
-            t0 = time.perf_counter()
-            res = convert_clip(sources[clip], robot, PipelineOptions(compare_nakaoka=True, perform=True))
-            off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
-            d, n, on = res.dynamic, res.nakaoka, res.performance
-            rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
-                         n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
-            note = f"{robot}, {clip}"
-            report(f"clip_{clip}_{robot}_planned_zmp_inside", 100 * d.zmp_in_support_fraction, "%", note)
-            report(f"clip_{clip}_{robot}_pelvis_rms_proposed", 1e3 * d.pelvis_rms_to_scaled_actor_m, "mm", note)
-            report(f"clip_{clip}_{robot}_pelvis_rms_nakaoka", 1e3 * n.pelvis_rms_to_scaled_actor_m, "mm", note)
-            for tag, p in (("on", on), ("off", off)):
-                report(f"clip_{clip}_{robot}_{tag}_fall_time", p.fall_time if p.fell else None, "s", note + " (none: no fall)")
-                report(f"clip_{clip}_{robot}_{tag}_zmp_inside", 100 * p.zmp_inside_fraction, "%", note)
-                report(f"clip_{clip}_{robot}_{tag}_zmp_rms", 1e3 * p.zmp_rms, "mm", note)
-            print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s", flush=True)
+    for robot, clip, source in clip_runs(args.robots, args.clips):
+        t0 = time.perf_counter()
+        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True))
+        off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
+        d, n, on = res.dynamic, res.nakaoka, res.performance
+        rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
+                     n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
+        note = f"{robot}, {clip}"
+        report(f"clip_{clip}_{robot}_planned_zmp_inside", 100 * d.zmp_in_support_fraction, "%", note)
+        report(f"clip_{clip}_{robot}_pelvis_rms_proposed", 1e3 * d.pelvis_rms_to_scaled_actor_m, "mm", note)
+        report(f"clip_{clip}_{robot}_pelvis_rms_nakaoka", 1e3 * n.pelvis_rms_to_scaled_actor_m, "mm", note)
+        for tag, p in (("on", on), ("off", off)):
+            report(f"clip_{clip}_{robot}_{tag}_fall_time", p.fall_time if p.fell else None, "s", note + " (none: no fall)")
+            report(f"clip_{clip}_{robot}_{tag}_zmp_inside", 100 * p.zmp_inside_fraction, "%", note)
+            report(f"clip_{clip}_{robot}_{tag}_zmp_rms", 1e3 * p.zmp_rms, "mm", note)
+        print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s", flush=True)
     print()
     print("| clip | robot | planned ZMP inside | planned median error | pelvis RMS proposed / Nakaoka "
           "| performed, controllers on | controllers off |")

@@ -28,3 +28,35 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
     D = np.ones((len(R), 3))
     D[:, 2] = np.sign(np.linalg.det(U @ Vt))
     return np.einsum("tij,tj,tjk->tik", U, D, Vt)
+
+
+def rate_limited_path(desired: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                      max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """A 1-D path (T,) that follows ``desired`` as closely as a rate limit allows: it moves at most
+    ``max_step`` per frame and stays inside [lower, upper] (per frame; +-inf: unbounded, equal
+    bounds pin a frame). The band is first narrowed to what can be reached from both ends
+    (forward and backward passes); then, frame after frame, the path takes the desired value
+    clipped to the narrowed band and to the step from the frame before, which after that
+    narrowing is always possible. Where the band is empty (the bounds ask for more than
+    ``max_step`` per frame) its middle is taken and the frame flagged. Returns (path, infeasible (T,) bool)."""
+    d = np.asarray(desired, float)
+    lo = np.broadcast_to(np.asarray(lower, float), d.shape).copy()
+    hi = np.broadcast_to(np.asarray(upper, float), d.shape).copy()
+    T = len(d)
+    for t in range(1, T):
+        lo[t] = max(lo[t], lo[t - 1] - max_step)
+        hi[t] = min(hi[t], hi[t - 1] + max_step)
+    for t in range(T - 2, -1, -1):
+        lo[t] = max(lo[t], lo[t + 1] - max_step)
+        hi[t] = min(hi[t], hi[t + 1] + max_step)
+    empty = lo > hi
+    mid = 0.5 * (lo[empty] + hi[empty])
+    lo[empty] = hi[empty] = mid
+    out = np.empty(T)
+    prev = None
+    for t in range(T):
+        a, b = lo[t], hi[t]
+        if prev is not None and not empty[t]:
+            a, b = max(a, prev - max_step), min(b, prev + max_step)
+        out[t] = prev = min(max(d[t], a), b) if a <= b else 0.5 * (a + b)
+    return out, empty

@@ -106,6 +106,12 @@ class KinematicReport:
     stance_tilt_max_rad: float = 0.0
     swing_below_floor_max_m: float = 0.0  # deepest sole corner of a swing foot below the floor
     swing_below_floor_frames: int = 0  # frames with a swing sole corner more than SWING_FLOOR_TOL_M below it
+    heading_limited_frames: int = 0  # pelvis heading off the actor's (> lower_body.HEADING_FOLLOWED_RAD): turning faster than the hip yaw joints allow
+    heading_lag_max_rad: float = 0.0
+    swing_yaw_limited_frames: int = 0  # swing frames whose heading relative to the pelvis was slowed to the hip yaw rate
+    refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (swing too short to turn)
+    yaw_rate_infeasible_frames: int = 0  # no heading within the yaw rate and the planted feet's yaw ranges
+    not_followed_frames: int = 0  # frames with any of: leg IK off target, heading or swing yaw slowed, a joint over its velocity limit
     hand_error_mean_mm: float = 0.0
     hand_error_p95_mm: float = 0.0
     footprints: int = 0
@@ -125,7 +131,9 @@ class KinematicReport:
                 f"pelvis lowered {self.pelvis_lowered_frames} (max {1000 * self.pelvis_lowered_max_m:.0f} mm), "
                 f"moved {self.pelvis_fixed_frames} (max {1000 * self.pelvis_fix_max_m:.0f} mm, {self.pelvis_fix_max_rad:.2f} rad), "
                 f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
-                f"tilt {self.stance_tilt_max_rad:.2f} rad, swing below floor {1000 * self.swing_below_floor_max_m:.0f} mm "
+                f"tilt {self.stance_tilt_max_rad:.2f} rad, heading slowed {self.heading_limited_frames} "
+                f"(max {self.heading_lag_max_rad:.2f} rad), swing yaw slowed {self.swing_yaw_limited_frames}, "
+                f"not followed {self.not_followed_frames}, swing below floor {1000 * self.swing_below_floor_max_m:.0f} mm "
                 f"({self.swing_below_floor_frames} frames > {1000 * SWING_FLOOR_TOL_M:.0f} mm), "
                 f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
                 f"{self.footprints} footprints, DS {100 * self.double_support_fraction:.0f}%, "
@@ -349,6 +357,18 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     for f in FEET:
         unreach |= low.unreachable[f]
     rep.unreachable_frames = int(unreach.sum())
+    not_followed = unreach.copy()
+    if T > 1:
+        not_followed[1:] |= over.any(axis=1)
+    if low.heading_limited is not None:
+        swing_limited = np.any([low.swing_yaw_limited[f] for f in FEET], axis=0)
+        rep.heading_limited_frames = int(low.heading_limited.sum())
+        rep.heading_lag_max_rad = low.heading_lag_max
+        rep.swing_yaw_limited_frames = int(swing_limited.sum())
+        rep.yaw_rate_infeasible_frames = int(low.yaw_rate_infeasible.sum())
+        not_followed |= low.heading_limited | swing_limited | low.yaw_rate_infeasible
+    rep.refoot_yaw_limited_footprints = low.refoot_yaw_limited_footprints
+    rep.not_followed_frames = int(not_followed.sum())
     rep.pelvis_lowered_frames = low.pelvis_lowered_frames
     rep.pelvis_lowered_max_m = low.pelvis_lowered_max
     rep.spline_clipped = up.spline_clipped

@@ -82,6 +82,21 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   swing foot out of reach gives way instead of pulling the pelvis down (the salsa's kicks lowered
   it 14 cm). G1 planned multibody ZMP inside: modern dance 66.3 -> 69.7 %, FunctionalWalk
   74.6 -> 84.3 %, salsa 56.6 -> 57.2 %; Talos within 2 % either way.
+* ``heading_rate_fraction`` (off by default, 0.8 measured): the hip yaw joints turn only so fast
+  (Talos 3.87 rad/s; the CMU pirouette turns the actor's pelvis at 8 rad/s over a planted foot),
+  so the pelvis heading follows the actor's at most this fraction of the slower yaw joint's
+  v_max (filters.rate_limited_path), footprints are placed relative to that heading, a re-footing
+  turns the foot only as far as the yaw joint gets in its 1-3 frame swing, and a swing foot's
+  heading relative to the pelvis is rate-limited between its footprints
+  (:func:`_heading_and_footprint_yaws`, :func:`_rate_limited_swing_heading`); the slowed frames
+  are reported (``heading_limited``, ``swing_yaw_limited``). Measured with 0.8 at 100 Hz (velocity
+  violations G1 modern / salsa / walk 10 / 10 / 0 -> 0 / 7 / 0, Talos 149 / 494 / 5 -> 72 / 317 / 5;
+  Talos salsa stance slide 10.1 -> 5.4 mm, floor 9.8 -> 2.9 mm), but planned multibody ZMP inside
+  on the modern dance G1 91.5 -> 86.1 %, Talos 94.2 -> 83.9 % (fall times G1 5.71 -> 5.70 s, Talos
+  6.12 -> 6.36 s), and on the 120 Hz modern-dance slice of the tests (Talos) the stance slide
+  0.8 -> 40 mm (the pelvis fix then moves nothing); hence off until that is understood.
+  ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
+  every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix).
 """
@@ -104,7 +119,7 @@ from .chain_batch import (
     skew,
     solve_pose,
 )
-from .filters import lowpass, orthonormalize
+from .filters import lowpass, orthonormalize, rate_limited_path
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
 from .support_polygon import sole_corners_3d
@@ -125,6 +140,7 @@ def branch_jump(rate_hz: float | None) -> float:
     """BRANCH_JUMP for a frame rate: a joint moves further between frames at lower rates (at
     30 Hz the dance's legs move 0.1 rad per frame without changing IK branch)."""
     return BRANCH_JUMP * max(1.0, 100.0 / rate_hz) if rate_hz else BRANCH_JUMP
+HEADING_FOLLOWED_RAD = 0.02  # a pelvis heading this close to the actor's counts as followed
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
 
@@ -455,6 +471,8 @@ class LowerBodyOptions:
     smooth_swing_hz: float | None = 2.0  # zero-phase low-pass of the swing legs' joint angles (stance frames untouched)
     smooth_swing_only_unreachable: bool = False  # True: only around swing frames whose target the leg cannot reach (a low-pass of every swing flattens short steps' foot clearance)
     smooth_swing_ramp_s: float = 0.2  # the swing angles are matched to the stance angles at lift-off / touch-down over this time
+    heading_rate_fraction: float | None = None  # e.g. 0.8: the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off, see the module doc for why)
+    heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)
     swing_keep_sole_height: bool = False  # blend the low-passed swing angles back to the IK's where they sink the sole (off: measured worse, see _keep_swing_sole_height)
 
 
@@ -500,6 +518,48 @@ class LowerBodyResult:
     squat_limited_max: float = 0.0  # m: the largest such raise
     swing_unsmoothed_frames: int = 0  # swing frames whose low-passed angles sank the sole: blended back to the IK's
     stance_replanted_frames: int = 0  # stance frames re-solved position first (plant_stance_feet): the sole tilts there
+    # where the hip yaw joints could not follow the actor's turning (heading_rate_fraction); (T,) bool masks
+    heading_limited: np.ndarray | None = None  # the pelvis heading is off the actor's by more than HEADING_FOLLOWED_RAD
+    heading_lag_max: float = 0.0  # rad: the largest such difference
+    swing_yaw_limited: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> swing heading slowed
+    yaw_rate_infeasible: np.ndarray | None = None  # no heading within the rate and the planted feet's yaw ranges
+    refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (too short a swing to turn)
+
+
+def _rot_z_all(yaw: np.ndarray) -> np.ndarray:
+    """(T,3,3) rotations about z by the angles (T,)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.zeros((len(yaw), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def _heading(R: np.ndarray) -> np.ndarray:
+    """(T,) heading of the x axes of rotations (T,3,3) projected on the ground."""
+    return np.arctan2(R[:, 1, 0], R[:, 0, 0])
+
+
+def _rate_limited_swing_heading(Rs: np.ndarray, heading: np.ndarray, a: int, R0, R1, lim: tuple[float, float],
+                                step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The swing foot rotations ``Rs`` (n,3,3) of frames a..a+n-1 turned about the vertical so that
+    their heading relative to the pelvis ``heading`` (T,) changes by at most ``step`` per frame,
+    from the lift-off footprint's (``R0``, frame a-1; None: free) to the landing one's (``R1``,
+    frame a+n), inside ``lim`` (widened to those two). Returns (rotations, frames slowed (n,),
+    frames where even that cannot meet the landing (n,))."""
+    n = len(Rs)
+    rel = _wrap(_heading(Rs) - heading[a:a + n])
+    ends = [None if R is None else float(_wrap(_heading(R[None])[0] - heading[t])) for R, t in ((R0, a - 1), (R1, a + n))]
+    known = [r for r in ends if r is not None]
+    lo, hi = min([lim[0]] + known), max([lim[1]] + known)
+    want = np.concatenate([[rel[0] if ends[0] is None else ends[0]], rel, [rel[-1] if ends[1] is None else ends[1]]])
+    lower, upper = np.full(n + 2, lo), np.full(n + 2, hi)
+    for k, r in ((0, ends[0]), (n + 1, ends[1])):
+        if r is not None:
+            lower[k] = upper[k] = r
+    path, bad = rate_limited_path(want, lower, upper, step)
+    turn = path[1:-1] - rel
+    slowed = np.abs(path[1:-1] - np.clip(rel, lo, hi)) > 1e-6
+    return np.einsum("tij,tjk->tik", _rot_z_all(turn), Rs), slowed, bad[1:-1] | bad[0] | bad[-1]
 
 
 def _wrap(a):
@@ -580,6 +640,57 @@ def _support_segments(fp_idx: dict[str, np.ndarray]) -> np.ndarray:
     return ((fp_idx["left"] >= 0) * 1 + (fp_idx["right"] >= 0) * 2).astype(int)
 
 
+def _heading_and_footprint_yaws(human_fps: list[Footprint], actor_heading: np.ndarray, yaw_lim: dict,
+                                yaw_joint_lim: dict, yaw_step: float, stance_band: bool = False):
+    """Footprint headings and the robot's pelvis heading (T,), planned together (footprints in
+    time order). A footprint turns relative to the mean pelvis heading of its stance as the actor's
+    foot does, within ``yaw_lim``; with a finite ``yaw_step`` (rad per frame; not in the paper),
+    three more rules, all because a hip yaw joint turns only so fast and so far: (1) the heading
+    follows the actor's at most ``yaw_step`` per frame; (2) a re-footing (the CMU pirouette lifts
+    a foot for 1-3 frames and sets it down turned) turns the foot relative to the pelvis only as
+    far as the yaw joint gets in that swing; (3, with ``stance_band``) the foot's heading relative to the pelvis stays
+    inside its yaw joint's range ``yaw_joint_lim`` at every frame of the stance (over the longest
+    first part of it where that is possible), and a planted foot bounds the heading in turn. The
+    heading is re-planned after each footprint, so the next one is placed relative to it.
+    Returns (footprints, heading, frames whose bounds the rate cannot meet (T,) bool, footprints
+    limited by ``yaw_lim``, footprints limited by rule 2)."""
+    T = len(actor_heading)
+    n_clamped = n_refoot = 0
+    limited = np.isfinite(yaw_step)
+    lo_band, hi_band = np.full(T, -np.inf), np.full(T, np.inf)
+    heading = rate_limited_path(actor_heading, lo_band, hi_band, yaw_step)[0] if limited else actor_heading
+    out, last_of = [], {}
+    for fp in sorted(human_fps, key=lambda f: (f.start_frame, f.foot)):
+        a, b = fp.start_frame, fp.end_frame
+        # the circular mean heading of the stance, in the unwrapped heading's turn
+        py = float(np.arctan2(np.mean(np.sin(heading[a:b + 1])), np.mean(np.cos(heading[a:b + 1]))))
+        py = float(heading[a] + _wrap(py - heading[a]))
+        rel = _wrap(fp.yaw - py)
+        rel_c = float(np.clip(rel, *yaw_lim[fp.foot]))
+        n_clamped += abs(rel_c - rel) > 1e-9
+        yaw = py + rel_c
+        prev = last_of.get(fp.foot)
+        if limited and prev is not None:
+            turn = heading[a] - heading[prev.end_frame]
+            d = _wrap(yaw - prev.yaw - turn)
+            reach = yaw_step * (a - prev.end_frame)
+            if abs(d) > reach:
+                yaw = prev.yaw + turn + float(np.clip(d, -reach, reach))
+                n_refoot += 1
+        if limited and stance_band:
+            lo_j, hi_j = yaw_joint_lim[fp.foot]
+            hmax, hmin = np.maximum.accumulate(heading[a:b + 1]), np.minimum.accumulate(heading[a:b + 1])
+            n_ok = int(np.count_nonzero(hmax + lo_j <= hmin + hi_j))  # the longest feasible first part
+            yaw = float(np.clip(py + _wrap(yaw - py), hmax[n_ok - 1] + lo_j, hmin[n_ok - 1] + hi_j))
+            lo_band[a:b + 1] = np.maximum(lo_band[a:b + 1], yaw - hi_j)
+            hi_band[a:b + 1] = np.minimum(hi_band[a:b + 1], yaw - lo_j)
+            heading = rate_limited_path(actor_heading, lo_band, hi_band, yaw_step)[0]
+        out.append(Footprint(fp.foot, a, b, fp.position.copy(), yaw))
+        last_of[fp.foot] = out[-1]
+    infeasible = rate_limited_path(actor_heading, lo_band, hi_band, yaw_step)[1] if limited else np.zeros(T, bool)
+    return out, heading, infeasible, n_clamped, n_refoot
+
+
 def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: RobotModel, rate_hz: float,
                    options: LowerBodyOptions | None = None, solve_ik: bool = True) -> LowerBodyResult:
     """Robot pelvis and sole trajectories (Eqs. 2-5) and, if ``solve_ik``, the leg joint angles."""
@@ -589,21 +700,17 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     k = np.array(o.k if o.k is not None else (k_default,) * 3, float)
     w_h, w_r = human.hip_distance, robot.hip_distance
     # foot headings relative to the pelvis within what the robot's hip yaw allows
-    pel_yaw = np.unwrap(np.arctan2(human.pelvis_R[:, 1, 0], human.pelvis_R[:, 0, 0]))
-    yaw_lim = {}
+    pel_yaw_actor = np.unwrap(np.arctan2(human.pelvis_R[:, 1, 0], human.pelvis_R[:, 0, 0]))
+    yaw_lim, yaw_joint_lim = {}, {}
     for f in FEET:
         lo, hi = robot.leg_yaw_range(f)
         yaw_lim[f] = (max(lo + o.foot_yaw_margin, -o.max_foot_yaw), min(hi - o.foot_yaw_margin, o.max_foot_yaw))
-    n_fp_clamped = 0
-    h_fps = []
-    for fp in sorted(human_fps, key=lambda f: (f.start_frame, f.foot)):
-        py = np.arctan2(np.mean(np.sin(pel_yaw[fp.start_frame:fp.end_frame + 1])),
-                        np.mean(np.cos(pel_yaw[fp.start_frame:fp.end_frame + 1])))
-        rel = _wrap(fp.yaw - py)
-        rel_c = float(np.clip(rel, *yaw_lim[fp.foot]))
-        if abs(rel_c - rel) > 1e-9:
-            n_fp_clamped += 1
-        h_fps.append(Footprint(fp.foot, fp.start_frame, fp.end_frame, fp.position.copy(), py + rel_c))
+        yaw_joint_lim[f] = (lo + o.foot_yaw_margin, hi - o.foot_yaw_margin)
+    yaw_step = np.inf  # rad per frame the heading of the pelvis, and of a swing foot relative to it, may change
+    if o.heading_rate_fraction:
+        yaw_step = o.heading_rate_fraction * min(robot.leg_yaw_speed(f) for f in FEET) / rate_hz
+    h_fps, pel_yaw, heading_infeasible, n_fp_clamped, n_refoot_limited = _heading_and_footprint_yaws(
+        human_fps, pel_yaw_actor, yaw_lim, yaw_joint_lim, yaw_step, o.heading_stance_band)
     human_fps = h_fps
     fp_clamped: list = []
     r_fps = map_footprints(human_fps, k, w_h, w_r, o.hip_correction,
@@ -704,6 +811,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     clipped = 0
     yaw_clamped = 0
     tilt_capped = 0
+    swing_yaw_limited = {f: np.zeros(T, bool) for f in FEET}
     for f in FEET:
         other = "right" if f == "left" else "left"
         idx = fp_idx[f]
@@ -770,6 +878,10 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                 Rs = np.array(Rs, float)
                 tilted = _cap_tilt(Rs, o.swing_max_tilt)
                 tilt_capped += tilted
+            if np.isfinite(yaw_step) and has0 and has1:
+                Rs, swing_yaw_limited[f][frames], bad = _rate_limited_swing_heading(Rs, pel_yaw, a, R0, R1, yaw_lim[f],
+                                                                                   yaw_step)
+                heading_infeasible[frames] |= bad
             pos = np.array(pos, float)
             if o.swing_clearance_m and has0 and has1:
                 # not in the paper: a smooth lift (zero height and velocity at both contacts) so the
@@ -789,7 +901,8 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             foot_pos[f][frames] = pos
             foot_R[f][frames] = Rs
 
-    pelvis_R = np.asarray(human.pelvis_R, float)
+    # the actor's pelvis orientation turned about the vertical onto the robot's heading
+    pelvis_R = np.einsum("tij,tjk->tik", _rot_z_all(pel_yaw - pel_yaw_actor), np.asarray(human.pelvis_R, float))
     stance = {f: fp_idx[f] >= 0 for f in FEET}
     if o.plan_pelvis_height:
         pel, pelvis_R, need, band_empty = _planned_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, foot_R, stance,
@@ -805,7 +918,11 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                           swing_floor_clipped_frames=clipped, foot_yaw_clamped_footprints=n_fp_clamped,
                           foot_yaw_clamped_frames=yaw_clamped, swing_tilt_capped_frames=tilt_capped,
                           squat_limited_frames=squat_limited, squat_limited_max=squat_max,
-                          step_clamped_footprints=len(fp_clamped))
+                          step_clamped_footprints=len(fp_clamped),
+                          heading_limited=np.abs(pel_yaw - pel_yaw_actor) > HEADING_FOLLOWED_RAD,
+                          heading_lag_max=float(np.max(np.abs(pel_yaw - pel_yaw_actor), initial=0.0)),
+                          swing_yaw_limited=swing_yaw_limited, yaw_rate_infeasible=heading_infeasible,
+                          refoot_yaw_limited_footprints=n_refoot_limited)
     if solve_ik:
         for f in FEET:
             q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],

@@ -355,7 +355,7 @@ class RobotModel:
         self.mass = float(pin.computeTotalMass(self.model))
         self._compute_lengths()
         self._chains: dict[str, KinematicChain] = {}
-        self._yaw_range: dict[str, tuple[float, float]] = {}
+        self._yaw_range: dict[str, tuple] = {}
         self._q_fk: np.ndarray | None = None
 
     def _hand_calibration(self, neutral: dict, hand_frame: str, first_arm_joint: str, where: str) -> np.ndarray:
@@ -559,22 +559,37 @@ class RobotModel:
                                                         "wrist": fr["wrist"], "hand": self.hand_point_names[side]},
                           key=f"arm:{side}")
 
-    def leg_yaw_range(self, foot: str) -> tuple[float, float]:
-        """Range (rad) of the foot's heading relative to the pelvis allowed by the leg's yaw joint
-        (the leg joint whose axis is vertical at the zero pose), from its position limits."""
-        key = f"yaw:{foot}"
+    def leg_yaw_joint(self, foot: str) -> tuple[int, float]:
+        """(index in the leg chain, sign) of the leg's yaw joint: the joint whose axis is vertical
+        at the zero pose (sign +1 when a positive angle turns the foot left); sign 0: no such joint."""
+        key = f"yaw_joint:{foot}"
         if key not in self._yaw_range:
             ch = self.leg_chain(foot)
             ch.fk(np.zeros(ch.n))
             J = ch.jacobian("sole")[3:]
             j = int(np.argmax(np.abs(J[2])))
-            sgn = np.sign(J[2, j]) if abs(J[2, j]) > 0.9 else 0.0
+            self._yaw_range[key] = (j, float(np.sign(J[2, j])) if abs(J[2, j]) > 0.9 else 0.0)
+        return self._yaw_range[key]
+
+    def leg_yaw_range(self, foot: str) -> tuple[float, float]:
+        """Range (rad) of the foot's heading relative to the pelvis allowed by the leg's yaw joint,
+        from its position limits."""
+        key = f"yaw:{foot}"
+        if key not in self._yaw_range:
+            j, sgn = self.leg_yaw_joint(foot)
+            ch = self.leg_chain(foot)
             if sgn == 0.0:
                 self._yaw_range[key] = (-np.pi, np.pi)
             else:
                 lo, hi = sgn * ch.q_lower[j], sgn * ch.q_upper[j]
                 self._yaw_range[key] = (float(min(lo, hi)), float(max(lo, hi)))
         return self._yaw_range[key]
+
+    def leg_yaw_speed(self, foot: str) -> float:
+        """Velocity limit (rad/s) of the leg's yaw joint: how fast the foot's heading relative to
+        the pelvis can change (inf without a yaw joint)."""
+        j, sgn = self.leg_yaw_joint(foot)
+        return float(self.leg_chain(foot).v_max[j]) if sgn else float("inf")
 
     def arm_root_frame(self, side: str) -> str:
         return self.arm_chain(side).root_frame

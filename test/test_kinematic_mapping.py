@@ -643,3 +643,50 @@ def test_swing_low_pass_sinks_the_walk_swing_and_the_height_guard_lifts_it(real_
     assert default.report.swing_below_floor_frames > 50
     assert guarded.lower.swing_unsmoothed_frames > 0
     assert guarded.report.swing_below_floor_frames < 0.5 * default.report.swing_below_floor_frames
+
+
+def test_rate_limited_path_keeps_rate_and_band_and_flags_what_it_cannot_meet():
+    from retarget_ros.filters import rate_limited_path
+
+    t = np.arange(200) / 100.0
+    want = np.where(t < 1.0, 0.0, 1.0)  # a step: faster than any rate
+    lo, hi = np.full(200, -np.inf), np.full(200, np.inf)
+    lo[150:160] = hi[150:160] = 0.2  # pinned frames the path must reach in time
+    path, bad = rate_limited_path(want, lo, hi, 0.02)
+    assert np.abs(np.diff(path)).max() <= 0.02 + 1e-12
+    assert np.allclose(path[150:160], 0.2) and not bad.any()
+    assert path[140] <= 0.4 + 1e-9 and path[110] > 0.15  # rises, then caps early to meet the pins
+    assert abs(path[-1] - 1.0) < 1e-9 and abs(path[0]) < 1e-12  # and follows the desired where it can
+    lo[100] = hi[100] = 5.0  # unreachable from the neighbours at this rate
+    _, bad = rate_limited_path(want, lo, hi, 0.02)
+    assert bad.any()
+
+
+def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
+    """The actor's pelvis twists at up to 7.5 rad/s (Talos' hip yaw joints turn at 3.87 rad/s):
+    with heading_rate_fraction the robot's heading is slowed (reported as not followed) and no hip yaw joint goes
+    over its velocity limit, the stance feet stay on their footprints; without the limit the
+    stance hip yaw joints follow the twist above their limit."""
+    from retarget_ros.lower_body import LowerBodyOptions, _rot_z_all
+
+    robot = RobotModel.load("talos")
+    lm, zmp, _ = walk(rate_hz=100.0)
+    T = len(lm.positions["pelvis"])
+    twist = 0.6 * np.sin(2 * np.pi * 2.0 * np.arange(T) / 100.0)
+    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", _rot_z_all(twist), lm.rotations["pelvis"])
+    yaw_ids = [robot.leg_joint_ids[f][robot.leg_yaw_joint(f)[0]] for f in ("left", "right")]
+
+    def yaw_rate_ratio(res):
+        q = res.motion.q_joints[:, yaw_ids]
+        return np.abs(np.diff(q, axis=0)).max() * 100.0 / robot.v_max[yaw_ids].min()
+
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=0.8)))
+    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=None)))
+    assert yaw_rate_ratio(off) > 1.3
+    assert yaw_rate_ratio(res) < 1.0
+    rep = res.report
+    assert rep.heading_limited_frames > 0 and rep.not_followed_frames >= rep.heading_limited_frames
+    assert off.report.heading_limited_frames == 0
+    assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
