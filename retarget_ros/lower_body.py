@@ -64,8 +64,8 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   reachable poses (thousands of rad/s^2). The swing sole then differs from the Eq. 2 path
   (it was unreachable there anyway); ``smooth_swing_only_unreachable`` limits it to those frames.
   The low-pass flattens the knee's swing excursion, so the sole can sink under the floor;
-  ``swing_lift_sunk_soles`` (on) raises such soles back in Cartesian space
-  (:func:`_lift_sunk_swing_soles`).
+  ``swing_lift_sunk_soles`` (off: it costs planned ZMP) raises such soles back in Cartesian
+  space (:func:`_lift_sunk_swing_soles`).
 * ``swing_rot_weight`` 0.05 m/rad: a SWING frame whose sole the leg cannot reach and that the IK
   (orientation weight ROT_WEIGHT 0.3 m/rad) leaves more than 5 mm below its target is re-solved
   with this orientation weight, kept if the sole sinks less (:func:`leg_ik_trajectory`; all such
@@ -589,6 +589,7 @@ class LowerBodyResult:
     squat_limited_frames: int = 0  # frames whose pelvis was kept above min_pelvis_height_fraction (actor squats deeper)
     squat_limited_max: float = 0.0  # m: the largest such raise
     swing_lifted_frames: int = 0  # swing frames whose low-passed sole was lifted back above the floor
+    heel_rise_frames: int = 0  # stance frames whose sole pivots on its toe edge before a lift-off (heel_rise_s)
     stance_replanted_frames: int = 0  # stance frames re-solved position first (plant_stance_feet): the sole tilts there
     # where the hip yaw joints could not follow the actor's turning (heading_rate_fraction); (T,) bool masks
     heading_limited: np.ndarray | None = None  # the pelvis heading is off the actor's by more than HEADING_FOLLOWED_RAD
@@ -883,7 +884,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
     clipped = 0
     yaw_clamped = 0
     tilt_capped = 0
-    heel_angle = {f: np.zeros(T) for f in FEET}
+    heel_rise_frames = 0
     swing_yaw_limited = {f: np.zeros(T, bool) for f in FEET}
     for f in FEET:
         other = "right" if f == "left" else "left"
@@ -893,8 +894,9 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             foot_pos[f][frames] = r_fps[i].position
             foot_R[f][frames] = rot_z(r_fps[i].yaw)
         if o.heel_rise_s > 0:
-            heel_angle[f] = heel_rise(foot_pos[f], foot_R[f], idx, fp_idx[other], human.foot_R[f], rate_hz,
-                                      robot.foot_length, o.heel_rise_s, o.heel_rise_max_rad, o.heel_rise_max_rate)
+            angle = heel_rise(foot_pos[f], foot_R[f], idx, fp_idx[other], human.foot_R[f], rate_hz,
+                              robot.foot_length, o.heel_rise_s, o.heel_rise_max_rad, o.heel_rise_max_rate)
+            heel_rise_frames += int(np.count_nonzero(angle))
         sgn = 1.0 if f == "left" else -1.0
         for a, b in runs(idx < 0):
             frames = np.arange(a, b + 1)
@@ -998,7 +1000,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                           heading_limited=np.abs(pel_yaw - pel_yaw_actor) > HEADING_FOLLOWED_RAD,
                           heading_lag_max=float(np.max(np.abs(pel_yaw - pel_yaw_actor), initial=0.0)),
                           swing_yaw_limited=swing_yaw_limited, yaw_rate_infeasible=heading_infeasible,
-                          refoot_yaw_limited_footprints=n_refoot_limited)
+                          refoot_yaw_limited_footprints=n_refoot_limited, heel_rise_frames=heel_rise_frames)
     if solve_ik:
         for f in FEET:
             q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],

@@ -692,3 +692,25 @@ def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
     assert rep.heading_limited_frames > 0 and rep.not_followed_frames >= rep.heading_limited_frames
     assert off.report.heading_limited_frames == 0
     assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
+
+
+def test_heel_rise_pivots_about_the_toe_edge_only_in_the_double_support_before_lift_off():
+    """lower_body.heel_rise: the sole turns about its fixed toe edge, eased in over the double
+    support before the lift-off (capped by the pivot rate), and stays flat in single support."""
+    from retarget_ros.lower_body import heel_rise
+
+    T, L = 40, 0.2
+    own = np.where(np.arange(T) < 20, 0, -1)  # stance 0..19, then swing
+    other = np.where((np.arange(T) >= 10) & (np.arange(T) < 35), 1, -1)  # the other foot down from 10
+    pos = np.tile([0.3, 0.1, 0.0], (T, 1))
+    R = np.tile(np.eye(3), (T, 1, 1))
+    human = np.tile(np.eye(3), (T, 1, 1))
+    c, s = np.cos(0.4), np.sin(0.4)
+    human[20:] = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # the actor's heel is up at lift-off
+    angle = heel_rise(pos, R, own, other, human, 100.0, L, 0.15, 0.5, max_rate=4.0)
+    assert np.all(angle[:10] == 0) and np.all(angle[20:] == 0) and np.all(np.diff(angle[10:20]) >= 0)
+    assert angle[19] == pytest.approx(4.0 * 10 / 100.0 / 1.5)  # the rate cap, below the actor's 0.4 rad
+    toe = pos + np.einsum("tij,j->ti", R, [0.5 * L, 0.0, 0.0])
+    np.testing.assert_allclose(toe[:20], np.tile([0.4, 0.1, 0.0], (20, 1)), atol=1e-12)
+    assert pos[19, 2] > 0.02  # the sole centre rose with the heel
+    np.testing.assert_allclose(pos[:10], np.tile([0.3, 0.1, 0.0], (10, 1)))
