@@ -8,6 +8,7 @@
         pelvis_zmp: true
         orientation: true
         foot_impedance: true
+        swing_guard: false      # not in the paper, see swing_guard below
       # Eq. 13: u = qdot_d - zmp_sign * kp * (p_d - p) + kq * (q_d - q), integrated into a pelvis
       # xy offset. zmp_sign +1 = the paper's sign: stable for kq > kp (cart-table model), best
       # dynamic behaviour in MuJoCo; -1 removes static ZMP offsets but only with slow gains
@@ -22,6 +23,11 @@
         edge_margin: 0.0        # m: measured ZMP this close to the support edge = tipping ->
         edge_action: freeze     #    hold the offset (freeze) or drop only the ZMP term (zmp_off);
                                 #    0 = never (the hold froze the controller while a pushed G1 tipped over)
+        # not in the paper: e_q becomes the capture-point error e_q + (v_d - v)/omega (v: the measured
+        # pelvis velocity, omega = sqrt(g / mean planned CoM height)). Off: on FunctionalWalk with the
+        # walk preset, median fall time over 200/250/333 Hz G1 1.17 -> 1.05 s, Talos 2.21 -> 1.90 s
+        capture_point: false
+        velocity_filter_tau: 0.03   # s, low-pass on the differenced pelvis estimate
       # Eq. 14: phi_ref = phi_d + kP (phi_d - phi) + kI * integral(phi_d - phi)
       orientation:
         kP: [0.3, 0.3]
@@ -41,6 +47,13 @@
         rot_stiffness: 300.0
         max_angle: 0.1
         landing_window_s: 0.3   # s after a planned touch-down during which the force error acts
+      # Swing-foot height guard (not in the paper; retarget_ros/balance/swing_guard.py): the swing
+      # target is raised by the integrated shortfall of the measured (IMU + encoders, stance sole's
+      # lowest corner on the floor) vs the planned lowest-corner height of the swing sole.
+      swing_guard:
+        max_raise: 0.05         # m
+        filter_tau: 0.02        # s: raise rate = shortfall / filter_tau
+        release_tau: 0.1        # s: decay of the raise outside a planned single support
       ik_iterations: 3          # leg IK iterations per tick (warm-started)
       pelvis_source: kinematic  # kinematic (encoders + IMU + planned feet) | ground_truth
       contact_threshold_N: 5.0

@@ -42,10 +42,12 @@ from .orientation_pi import (
     rpy_to_matrix,
 )
 from .pelvis_zmp import PelvisZmpController
+from .swing_guard import SwingGuard, lowest_corner_height
 
 FEET = ("left", "right")
 GRAVITY = 9.81
-CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")
+CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")  # the paper's (default on)
+EXTENSIONS = ("swing_guard",)  # not in the paper (default off)
 
 
 def _default_gain_path():
@@ -103,17 +105,17 @@ class BalanceController:
 
     ``gains``: dict like default_gains() (partial dicts merge over the defaults; may contain an
     ``enabled`` map too). ``enabled``: {'pelvis_zmp': bool, 'orientation': bool,
-    'foot_impedance': bool} (default all True).
+    'foot_impedance': bool} (default all True) and 'swing_guard' (default False).
     """
 
     def __init__(self, robot, motion, gains: dict | None = None, enabled: dict | None = None):
         self.robot = robot
         self.motion = motion
         self.gains = merged(default_gains(), gains)
-        en = {c: True for c in CONTROLLERS}
+        en = {c: True for c in CONTROLLERS} | {c: False for c in EXTENSIONS}
         en.update(self.gains.get("enabled", {}) or {})
         en.update(enabled or {})
-        self.enabled = {c: bool(en[c]) for c in CONTROLLERS}
+        self.enabled = {c: bool(en[c]) for c in CONTROLLERS + EXTENSIONS}
         if list(motion.joint_names) != list(robot.joint_names):
             # reorder motion columns to the robot's joint order
             idx = [list(motion.joint_names).index(j) for j in robot.joint_names]
@@ -135,8 +137,12 @@ class BalanceController:
         self.weight = float(robot.mass) * GRAVITY
         g = self.gains
         self.pelvis_zmp = PelvisZmpController(**g["pelvis_zmp"])
+        com = getattr(motion, "com", None)
+        com_height = float(np.mean(com[:, 2])) if com is not None and len(com) == self.T else float(np.mean(self._pel[:, 2]))
+        self.pelvis_zmp.omega = float(np.sqrt(GRAVITY / max(com_height, 0.1)))  # LIPM, for the capture point
         self.orientation = OrientationPI(**g["orientation"])
         self.foot_impedance = FootImpedance(**g["foot_impedance"])
+        self.swing_guard = SwingGuard(**g["swing_guard"])
         self.ik_iterations = int(g["ik_iterations"])
         self.pelvis_source = str(g["pelvis_source"])
         self.contact_threshold = max(float(g["contact_threshold_N"]), 0.02 * self.weight)
@@ -149,6 +155,7 @@ class BalanceController:
         self.pelvis_zmp.reset()
         self.orientation.reset()
         self.foot_impedance.reset()
+        self.swing_guard.reset()
         self._t_last: float | None = None
         self._q_leg = {f: self._qj[0, self.leg_idx[f]].copy() for f in FEET}
         self._hulls: dict = {}
@@ -233,6 +240,27 @@ class BalanceController:
             return -np.inf
         return float(np.min(np.einsum("ij,ij->i", n, np.asarray(p, float)[None, :2] - V)))
 
+    def _swing_guard(self, dt: float, meas, des: DesiredFrame, forces: dict, foot_pos: dict, foot_R: dict) -> dict:
+        """Swing-sole raise (see :mod:`.swing_guard`): in a planned single support with the stance
+        foot loaded, the swing sole's lowest corner measured (IMU + encoders, the stance sole's
+        lowest corner on the floor) against the planned one (the commanded target before the guard)."""
+        stance = {LEFT: "left", RIGHT: "right"}.get(des.support)
+        swing = None if stance is None else ("right" if stance == "left" else "left")
+        if swing is None or forces[stance] <= self.contact_threshold:
+            return self.swing_guard.update(dt, None)
+        qi = np.asarray(meas.imu_quat, float)
+        R = _R(qi / np.sqrt(qi @ qi))
+        qj = np.asarray(meas.q_joints, float)
+        L, W = self.robot.foot_length, self.robot.foot_width
+        low = {}
+        for f in (stance, swing):
+            ch = self.chains[f]
+            ch.fk(qj[self.leg_idx[f]])
+            p, Rs = ch.pose("sole")
+            low[f] = lowest_corner_height(R @ p, R @ Rs, L, W)
+        h_plan = lowest_corner_height(foot_pos[swing], foot_R[swing], L, W)
+        return self.swing_guard.update(dt, swing, h_plan, low[swing] - low[stance])
+
     # ------------------------------------------------------------------ tick
 
     def update(self, t: float, meas, dt: float | None = None):
@@ -313,6 +341,12 @@ class BalanceController:
                 if dr or dp:
                     foot_R[f] = foot_R[f] @ rpy_to_matrix([dr, dp, 0.0])
             dbg["foot_impedance"] = {"offsets": off, "force_desired": fd, "force_measured": dict(forces), "active": active}
+
+        if self.enabled["swing_guard"]:
+            raised = self._swing_guard(dt, meas, des, forces, foot_pos, foot_R)
+            for f in FEET:
+                foot_pos[f][2] += raised[f]
+            dbg["swing_guard"] = dict(self.swing_guard.last)
 
         if any_on:
             P = (pel_cmd, R_cmd)

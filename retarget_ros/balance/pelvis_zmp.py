@@ -57,7 +57,7 @@ import numpy as np
 class PelvisZmpController:
     def __init__(self, kp=(2.0, 2.0), kq=(4.0, 4.0), zmp_sign: float = 1.0, zmp_filter_tau: float = 0.1,
                  max_offset: float = 0.05, max_speed: float = 0.3, edge_margin: float = 0.0,
-                 edge_action: str = "freeze"):
+                 edge_action: str = "freeze", capture_point: bool = False, velocity_filter_tau: float = 0.03):
         self.kp = np.broadcast_to(np.asarray(kp, float), (2,)).copy()
         self.kq = np.broadcast_to(np.asarray(kq, float), (2,)).copy()
         self.sign = float(zmp_sign)
@@ -66,13 +66,32 @@ class PelvisZmpController:
         self.max_speed = float(max_speed)
         self.edge_margin = float(edge_margin)  # used by BalanceController (gating near the edge)
         self.edge_action = str(edge_action)
+        self.capture_point = bool(capture_point)
+        self.velocity_filter_tau = float(velocity_filter_tau)
+        self.omega: float | None = None  # sqrt(g / CoM height), set by the BalanceController
         self.reset()
 
     def reset(self) -> None:
         self.offset = np.zeros(2)
         self.zmp_filtered: np.ndarray | None = None
         self.zmp_desired_filtered: np.ndarray | None = None
+        self.pelvis_velocity_filtered: np.ndarray | None = None
+        self._pelvis_last: np.ndarray | None = None
         self.last = {}
+
+    def measured_velocity(self, dt: float, pelvis_measured) -> np.ndarray:
+        """Pelvis xy velocity by differences of the measured pelvis, first-order low-passed
+        (``velocity_filter_tau``); zero until two measurements are in."""
+        qm = np.asarray(pelvis_measured, float)[:2]
+        if self._pelvis_last is None or dt <= 0:
+            self.pelvis_velocity_filtered = np.zeros(2) if self.pelvis_velocity_filtered is None else self.pelvis_velocity_filtered
+        else:
+            v = (qm - self._pelvis_last) / dt
+            a = dt / (self.velocity_filter_tau + dt) if self.velocity_filter_tau > 0 else 1.0
+            self.pelvis_velocity_filtered = v if self.pelvis_velocity_filtered is None else (
+                self.pelvis_velocity_filtered + a * (v - self.pelvis_velocity_filtered))
+        self._pelvis_last = qm.copy()
+        return self.pelvis_velocity_filtered
 
     def update(self, dt: float, zmp_desired, zmp_measured, pelvis_desired, pelvis_measured, pelvis_velocity_desired=None):
         """One tick: returns the commanded pelvis xy (= pelvis_desired + offset).
@@ -101,6 +120,10 @@ class PelvisZmpController:
         else:
             e_p = self.zmp_desired_filtered - self.zmp_filtered
         e_q = qd - qm
+        if self.capture_point and self.omega:
+            # capture-point (DCM) error: a pelvis that is on plan but too fast will be off plan
+            # by e_v/omega; the position loop then brakes it before the ZMP runs to the sole edge
+            e_q = e_q + (vd - self.measured_velocity(dt, pelvis_measured)) / self.omega
         zmp_term = -self.sign * self.kp * e_p
         pelvis_term = self.kq * e_q
         u = vd + zmp_term + pelvis_term
