@@ -22,9 +22,9 @@ from _bench import BAGS, ROOT, report  # noqa: E402
 
 from retarget_ros.config import real_data_dir  # noqa: E402
 
-from retarget_ros.balance import CONTROLLERS  # noqa: E402
+from retarget_ros.balance import CONTROLLERS, EXTENSIONS  # noqa: E402
 
-OFF = {c: False for c in CONTROLLERS}
+OFF = {c: False for c in CONTROLLERS + EXTENSIONS}
 
 
 def clip_sources() -> dict:
@@ -57,6 +57,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="g1,talos")
     ap.add_argument("--clips", default="default,modern,salsa,walk")
+    ap.add_argument("--preset", help="config/presets/NAME.yaml for every clip (e.g. walk)")
     args = ap.parse_args()
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
@@ -64,7 +65,7 @@ def main() -> int:
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):
         t0 = time.perf_counter()
-        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True))
+        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True, preset=args.preset))
         off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
         d, n, on = res.dynamic, res.nakaoka, res.performance
         rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,

@@ -30,6 +30,7 @@ def add_parsers(sub) -> None:
     c.add_argument("-j", "--jobs", type=int, default=2)
     c.add_argument("--no-perform", action="store_true", help="skip the MuJoCo performance")
     c.add_argument("--human-params", help="fitted human-model YAML")
+    c.add_argument("--preset", help="clip preset, config/presets/NAME.yaml or a path (e.g. walk: gait clips)")
     c.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("perform", help="bridge and controller on a stored stable motion")
@@ -88,11 +89,11 @@ def cmd_map_kinematic(args) -> int:
 
 
 def _convert_one(job):
-    path, robot, out, perform, human_params = job
+    path, robot, out, perform, human_params, preset = job
     from .pipeline import PipelineOptions, convert_clip, write_clip_outputs
 
     t0 = time.perf_counter()
-    result = convert_clip(path, robot, PipelineOptions(perform=perform, human_params=human_params),
+    result = convert_clip(path, robot, PipelineOptions(perform=perform, human_params=human_params, preset=preset),
                           progress=lambda m: print(m, flush=True))
     folder = write_clip_outputs(result, out)
     return str(path), str(folder), result.metrics, time.perf_counter() - t0
@@ -103,7 +104,7 @@ def cmd_convert(args) -> int:
 
     from .errors import RetargetError
 
-    jobs = [(f, args.robot, args.output, not args.no_perform, args.human_params) for f in args.files]
+    jobs = [(f, args.robot, args.output, not args.no_perform, args.human_params, args.preset) for f in args.files]
     failures = 0
     # Processes, not threads: each clip is CPU-bound Python; one process per core.
     with ProcessPoolExecutor(max_workers=max(1, min(args.jobs, len(jobs)))) as pool:

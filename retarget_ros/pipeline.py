@@ -32,6 +32,7 @@ class PipelineOptions:
     end_s: float | None = None
     kinematic: object | None = None  # KinematicOptions (its rate_hz/clip are set from here); None: defaults
     dynamic: object | None = None  # DynamicOptions (its zmp_method is set from here); None: defaults
+    preset: str | None = None  # config/presets/NAME.yaml (e.g. 'walk'): lower-body options over ``kinematic``, balance gains
 
 
 @dataclass
@@ -103,8 +104,15 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     timings["human_zmp"] = time.perf_counter() - t
     say(f"{clip}: human ZMP from the simplified human model ({timings['human_zmp']:.2f} s)")
 
+    preset = None
+    if o.preset:
+        from .presets import load_preset
+
+        preset = load_preset(o.preset)
     t = time.perf_counter()
     kin_opt = replace(o.kinematic or KinematicOptions(), rate_hz=o.rate_hz, clip=clip)
+    if preset is not None:
+        kin_opt = preset.kinematic_options(kin_opt)
     kin = map_kinematic(landmarks, robot_model, human_zmp, kin_opt)
     kin.motion.clip = clip
     timings["kinematic_mapping"] = time.perf_counter() - t
@@ -128,7 +136,8 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
         from .perform import perform
 
         t = time.perf_counter()
-        perf = perform(dyn.motion, robot_model, enabled=o.controllers, control_rate_hz=o.control_rate_hz)
+        perf = perform(dyn.motion, robot_model, gains=None if preset is None else preset.balance,
+                       enabled=o.controllers, control_rate_hz=o.control_rate_hz)
         timings["performance"] = time.perf_counter() - t
         say(f"{clip}: performance in MuJoCo: {perf.summary()}")
 

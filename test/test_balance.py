@@ -291,3 +291,85 @@ def test_talos_performs_the_dance_only_with_the_controllers(dance_plans):
     print(f"Talos dance: on {on.summary()} | off {off.summary()}")
     assert not on.fell and on.zmp_inside_fraction > 0.95
     assert off.fell
+
+
+# ---------------------------------------------------------------- swing guard, capture point, presets
+
+
+def test_swing_guard_raises_a_sunk_swing_sole_and_releases_it():
+    from retarget_ros.balance.swing_guard import SwingGuard
+
+    g = SwingGuard(max_raise=0.05, filter_tau=0.02, release_tau=0.1)
+    dt = 0.005
+    raised = 0.0
+    for _ in range(100):  # the measured sole follows the raise; it starts 12 mm under the plan
+        raised = g.update(dt, "right", h_plan=0.03, h_meas=0.018 + raised)["right"]
+    assert abs(raised - 0.012) < 1e-3
+    assert g.update(dt, "right", h_plan=0.03, h_meas=0.05)["right"] < raised  # above the plan: it comes down
+    for _ in range(100):
+        out = g.update(dt, "right", h_plan=0.0, h_meas=0.04)
+    assert out["right"] == 0.0 and out["left"] == 0.0  # never below the plan
+    g.update(dt, "right", h_plan=1.0, h_meas=0.0)
+    assert g.raise_m["right"] <= 0.05
+    for _ in range(200):  # no single support: released
+        out = g.update(dt, None)
+    assert out["right"] < 1e-3
+
+
+def test_swing_guard_lifts_the_swing_leg_when_the_robot_rolls_towards_it(g1):
+    """A stance-left frame of the step clip, the IMU rolled 0.05 rad towards the right swing foot
+    (the robot tipping over its stance sole's edge carries the swing foot down): with the guard
+    the right leg's command puts its sole higher under the pelvis than without."""
+    from types import SimpleNamespace
+
+    from retarget_ros.balance.orientation_pi import rpy_to_matrix
+    from retarget_ros.support_polygon import matrix_to_quat, quat_to_matrix
+
+    m = synthetic_step_motion(g1, swing_foot="right", lift=0.03)
+    k = int(np.flatnonzero(m.support == LEFT)[len(np.flatnonzero(m.support == LEFT)) // 2])
+    t = k / m.rate_hz
+    ctrl0 = BalanceController(g1, m, None, ALL_OFF)
+    q = ctrl0.desired(t).q_joints
+    R_pelvis = rpy_to_matrix([0.05, 0.0, 0.0]) @ quat_to_matrix(ctrl0.desired(t).pelvis_quat)
+    meas = SimpleNamespace(q_joints=q, imu_quat=matrix_to_quat(R_pelvis), zmp=np.full(2, np.nan),
+                           feet={"left": (np.array([0, 0, g1.mass * 9.81]), np.zeros(3)), "right": (np.zeros(3), np.zeros(3))})
+    chain = g1.leg_chain("right")
+    sole_z = {}
+    for guard in (False, True):
+        ctrl = BalanceController(g1, m, None, {"pelvis_zmp": False, "orientation": False, "foot_impedance": False,
+                                               "swing_guard": guard})
+        for i in range(60):
+            cmd, dbg = ctrl.update(t + i * 1e-5, meas, 0.005)
+        chain.fk(cmd[ctrl.leg_idx["right"]])
+        sole_z[guard] = float(chain.pose("sole")[0][2])
+    print(f"right sole z under the pelvis: guard off {1e3 * sole_z[False]:.1f} mm, on {1e3 * sole_z[True]:.1f} mm,"
+          f" shortfall {1e3 * (dbg['swing_guard']['height_planned'] - dbg['swing_guard']['height_measured']):.1f} mm")
+    assert sole_z[True] - sole_z[False] > 0.008
+
+
+def test_capture_point_term_brakes_a_pelvis_faster_than_planned():
+    """Pelvis on its planned position but 0.2 m/s faster: only the capture-point form reacts,
+    pulling the pelvis command back."""
+    offsets = {}
+    for cp in (False, True):
+        c = PelvisZmpController(kp=(2.0, 2.0), kq=(4.0, 4.0), capture_point=cp, velocity_filter_tau=0.0)
+        c.omega = 3.3
+        dt = 0.005
+        for i in range(20):
+            qm = np.array([0.2 * i * dt, 0.0])
+            c.update(dt, [0.0, 0.0], [0.0, 0.0], qm, qm, [0.0, 0.0])  # desired = measured position, desired velocity 0
+        offsets[cp] = c.offset[0]
+    assert offsets[False] == 0.0
+    assert offsets[True] < -0.004
+
+
+def test_walk_preset_loads_and_applies():
+    from retarget_ros.errors import ConfigError
+    from retarget_ros.presets import load_preset
+
+    p = load_preset("walk")
+    k = p.kinematic_options()
+    assert k.lower.heel_rise_s == 0.15 and k.lower.swing_lift_sunk_soles and k.lower.swing_clearance_m == 0.08
+    assert p.balance["enabled"]["swing_guard"] is True
+    with pytest.raises(ConfigError):
+        load_preset("no_such_preset")

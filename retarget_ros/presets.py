@@ -1,0 +1,38 @@
+"""Per-clip presets (config/presets/NAME.yaml): kinematic options and balance gains that suit one
+kind of clip but cost others (the walk preset: gait clips), selected per clip instead of changing
+the global defaults. A preset holds ``lower_body`` (LowerBodyOptions fields) and ``balance``
+(merged over config/controllers/default.yaml) under ``/**: ros__parameters``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+from .config import load_ros_params, resolve_named
+from .errors import ConfigError
+
+
+@dataclass
+class Preset:
+    name: str
+    lower_body: dict = field(default_factory=dict)
+    balance: dict = field(default_factory=dict)
+
+    def kinematic_options(self, base=None):
+        """``base`` KinematicOptions (None: defaults) with this preset's lower-body options."""
+        from .kinematic_mapping import KinematicOptions
+
+        k = base or KinematicOptions()
+        return replace(k, lower=replace(k.lower, **self.lower_body)) if self.lower_body else k
+
+
+def load_preset(name_or_path: str) -> Preset:
+    from .lower_body import LowerBodyOptions
+
+    path = resolve_named("presets", name_or_path)
+    params = load_ros_params(path)
+    known = {f.name for f in fields(LowerBodyOptions)}
+    lower = dict(params.get("lower_body", {}) or {})
+    unknown = sorted(set(lower) - known)
+    if unknown:
+        raise ConfigError(f"{path}: unknown lower_body options {', '.join(unknown)}")
+    return Preset(path.stem, lower, dict(params.get("balance", {}) or {}))
