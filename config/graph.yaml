@@ -44,3 +44,4 @@ balance_controller:
     pelvis_zmp_enabled: true
     orientation_enabled: true
     foot_impedance_enabled: true
+    swing_guard_enabled: false  # not in the paper: swing-sole height guard (config/presets/walk.yaml)

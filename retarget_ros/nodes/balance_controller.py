@@ -18,7 +18,7 @@ from retarget_msgs.msg import BalanceDebug, ClipInfo
 from retarget_msgs.msg import RobotMotion as RobotMotionMsg
 from sensor_msgs.msg import JointState
 
-from ..balance.controller import BalanceController, load_gains
+from ..balance.controller import CONTROLLERS, EXTENSIONS, BalanceController, load_gains
 from ..balance.metrics import tracking_figures
 from ..config import resolve_named
 from ..robot_model import RobotModel
@@ -38,12 +38,16 @@ class BalanceControllerNode(Node):
         self.declare_parameter("control_rate_hz", 200.0)
         self.declare_parameter("settle_before_s", 0.5)
         self.declare_parameter("settle_after_s", 0.5)
-        for name in ("pelvis_zmp", "orientation", "foot_impedance"):
-            self.declare_parameter(f"{name}_enabled", True)
         self.robot = RobotModel.load(self.get_parameter("robot").value)
         self.gains = load_gains(resolve_named("controllers", self.get_parameter("gains").value))
+        # one switch per controller: the paper's three (on), the extensions (off); the gains file's
+        # ``enabled`` map gives the defaults
+        switches = {c: True for c in CONTROLLERS} | {c: False for c in EXTENSIONS}
+        switches.update(self.gains.get("enabled", {}) or {})
+        for name, on in switches.items():
+            self.declare_parameter(f"{name}_enabled", bool(on))
         self.rate = float(self.get_parameter("control_rate_hz").value)
-        self.enabled = {n: bool(self.get_parameter(f"{n}_enabled").value) for n in ("pelvis_zmp", "orientation", "foot_impedance")}
+        self.enabled = {n: bool(self.get_parameter(f"{n}_enabled").value) for n in switches}
         self.cmd_pub = self.create_publisher(JointState, robot_io.COMMANDS, CONTROL)
         self.debug_pub = self.create_publisher(BalanceDebug, "/balance/debug", CONTROL)
         self.perf_pub = self.create_publisher(ClipInfo, "/performance/clip", LATCHED)
