@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_kinematic_limits.py [--robots g1,talos] [--clips modern,salsa,walk]
         [--heading-rate-fraction 0.8]   (lower_body.LowerBodyOptions.heading_rate_fraction; default: the option's)
+        [--support-motion-cutoff-hz 5]  (support_phases.SupportOptions.motion_cutoff_hz; default: the option's)
 
 Per clip and robot (pipeline.convert_clip at its default 100 Hz, kinematic stage only): joint
 velocity-limit violations (frame x joint entries over v_max, and the largest |qdot| / v_max),
@@ -20,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import report  # noqa: E402
-from bench_real_clips import clip_runs  # noqa: E402
+from bench_real_clips import add_support_args, clip_runs, kinematic_options  # noqa: E402
 
 
 def main() -> int:
@@ -28,15 +29,15 @@ def main() -> int:
     ap.add_argument("--robots", default="g1,talos")
     ap.add_argument("--clips", default="modern,salsa,walk")
     ap.add_argument("--heading-rate-fraction", type=float, default=None)
+    add_support_args(ap)
     args = ap.parse_args()
-    from retarget_ros.kinematic_mapping import KinematicOptions
     from retarget_ros.lower_body import LowerBodyOptions
     from retarget_ros.pipeline import PipelineOptions, convert_clip
 
     lower = LowerBodyOptions()
     if args.heading_rate_fraction is not None:
         lower.heading_rate_fraction = args.heading_rate_fraction
-    options = PipelineOptions(compare_nakaoka=False, perform=False, kinematic=KinematicOptions(lower=lower))
+    options = PipelineOptions(compare_nakaoka=False, perform=False, kinematic=kinematic_options(args, lower))
 
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):

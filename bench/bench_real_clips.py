@@ -1,6 +1,7 @@
 """The real-clip table: plan quality and performance in MuJoCo, controllers on and off, per robot.
 
     .venv/bin/python bench/bench_real_clips.py [--robots g1,talos] [--clips default,modern,salsa,walk]
+        [--support-motion-cutoff-hz 5] [--support-motion-window-s 0.08]   (support_phases.SupportOptions)
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
 (the dynamic mapping's output, issue 6) and its median error to the desired ZMP, the pelvis RMS distance to the
@@ -53,10 +54,31 @@ def performed(p) -> str:
     return f"{state}, {100 * p.zmp_inside_fraction:.1f} %, {1e3 * p.zmp_rms:.0f} mm"
 
 
+def add_support_args(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--support-motion-cutoff-hz", type=float, default=None,
+                    help="support_phases.SupportOptions.motion_cutoff_hz (default: the option's)")
+    ap.add_argument("--support-motion-window-s", type=float, default=None,
+                    help="support_phases.SupportOptions.motion_window_s (default: the option's)")
+
+
+def kinematic_options(args, lower=None):
+    """KinematicOptions with the support (and lower-body) options given on the command line."""
+    from retarget_ros.kinematic_mapping import KinematicOptions
+    from retarget_ros.support_phases import SupportOptions
+
+    support = SupportOptions()
+    if args.support_motion_cutoff_hz is not None:
+        support.motion_cutoff_hz = args.support_motion_cutoff_hz
+    if args.support_motion_window_s is not None:
+        support.motion_window_s = args.support_motion_window_s
+    return KinematicOptions(support=support, **({} if lower is None else {"lower": lower}))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="g1,talos")
     ap.add_argument("--clips", default="default,modern,salsa,walk")
+    add_support_args(ap)
     args = ap.parse_args()
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
@@ -64,7 +86,7 @@ def main() -> int:
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):
         t0 = time.perf_counter()
-        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True))
+        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True, kinematic=kinematic_options(args)))
         off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
         d, n, on = res.dynamic, res.nakaoka, res.performance
         rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,

@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, padlen: int | None = None) -> np.ndarray:
+def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, padlen: int | None = None, padtype: str = "odd") -> np.ndarray:
     """2nd-order Butterworth low-pass, forward and backward (zero phase), along axis 0.
 
     Returned as a copy unchanged when shorter than 16 frames or when the cut-off is within 10 %
     of Nyquist. ``padlen``: odd-extension length at the ends (None: scipy's default, 9 frames);
-    it is capped at the length - 1."""
+    it is capped at the length - 1. ``padtype``: scipy's extension at the ends ("odd" keeps the
+    end slopes; "even" mirrors, so a noisy end frame does not become a slope)."""
     from scipy.signal import butter, filtfilt
 
     x = np.asarray(x, float)
@@ -19,7 +20,7 @@ def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, padlen: int | None 
     b, a = butter(2, cutoff_hz / (0.5 * rate_hz))
     pad = 3 * max(len(a), len(b)) if padlen is None else padlen
     flat = x.reshape(len(x), -1)
-    return filtfilt(b, a, flat, axis=0, padtype="odd", padlen=min(pad, len(x) - 1)).reshape(x.shape)
+    return filtfilt(b, a, flat, axis=0, padtype=padtype, padlen=min(pad, len(x) - 1)).reshape(x.shape)
 
 
 def orthonormalize(R: np.ndarray) -> np.ndarray:

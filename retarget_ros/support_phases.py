@@ -35,6 +35,25 @@ desired ZMP inside the support 94.5 % -> 99.8 % of the frames, measured ZMP insi
 ``merge_after_glide`` (off by default): merge the 1-3 frame swings the glide rule leaves; measured
 worse (merging two footprints into their mean makes stance frames unreachable, 15 mm slide).
 
+Jitter-proof speed (``motion_cutoff_hz``, off by default; 5 Hz with ``motion_window_s`` 0.08 s):
+the speed is the moving average of the NORM of the velocity, which mocap jitter raises (the CMU
+modern dance's left toe stays on the floor in 0-4.7 s but jitters +-2 cm at 20-40 Hz: 1-2 m/s, 5
+false swings at 120 Hz, 2 at 60 Hz, none at 30 Hz), and the one-sided differences of the first
+frames read ~1 m/s on a foot at rest (the demo clip's left foot starts in swing). With the option
+it is capped by the largest speed, within 0.08 s either side, of the position low-passed at 5 Hz
+(mirrored ends), so a foot at rest stays down at every rate (modern dance, left: one stance 0-4.63
+/ 4.68 / 4.73 s at 120 / 60 / 30 Hz, bench_support_rates.py); where the foot really moves the raw
+speed's earlier lift-off is kept (FunctionalWalk and the salsa: contacts within 1-4 frames of the
+raw speed). Measured (bench_real_clips, option on vs off): planned ZMP inside G1 default 99.2 ->
+97.4 % (measured in MuJoCo 99.8 -> 98.2 %), modern 91.5 -> 86.7 %, salsa 55.0 -> 55.1 %, walk
+91.0 = 91.0 %; Talos default 99.4 -> 99.8 % (controllers off: no fall, was a fall at 2.0 s),
+modern 94.2 -> 94.4 %, salsa 67.5 -> 67.9 %, walk 97.8 = 97.8 %; bench_kinematic_limits
+unchanged (G1 modern velocity violations 10 = 10: they come from the pirouette's one-frame
+re-footings, which the glide rule makes). The G1 loses where the left foot, now one 4.6 s stance,
+lifts off (4.70 s: swing-foot velocity spike, planned ZMP 0.37 m out) and at the clip start.
+A 0 s window (the low-passed speed alone) gives the stances within a frame at 120/60/30 Hz but
+G1 walk 71.2 %, modern 78.0 %.
+
 Footprints: one :class:`~retarget_ros.footprint.Footprint` per stance, position = mean sole centre
 during the stance (z = the floor height of that foot), yaw = heading of the mean foot rotation.
 No slip: the stance foot is fixed at its footprint (callers use ``stance_foot_trajectory``).
@@ -47,8 +66,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 
 from .errors import InputError
+from .filters import lowpass
 from .footprint import FEET, Footprint, support_from_contacts
 
 
@@ -67,6 +88,8 @@ class SupportOptions:
     glide_as_contact: bool = True  # no foot at rest: a foot low on the floor (< h_off) but moving supports
     h_relaxed: float = 0.10  # ... and so does a foot slower than v_off below this (relevé: heel and toe markers up)
     speed_filter_s: float = 0.05  # moving-average window on the speed
+    motion_cutoff_hz: float | None = None  # cap the speed by that of the position low-passed at this (jitter-proof, 5.0; None: off, see the module doc)
+    motion_window_s: float = 0.08  # ... at its largest within this either side (keeps the raw speed's lift-off timing)
     merge_after_glide: bool = False  # merge swings shorter than min_swing_s again after the glide rule (off: merging moves footprints, stance slide)
 
 
@@ -131,10 +154,24 @@ def _clean_runs(contact: np.ndarray, min_stance: int, min_swing: int) -> np.ndar
     return c
 
 
-def foot_speed(position: np.ndarray, rate_hz: float, filter_s: float = 0.05) -> np.ndarray:
+def foot_speed(position: np.ndarray, rate_hz: float, filter_s: float = 0.05, motion_cutoff_hz: float | None = None,
+               motion_window_s: float = 0.08) -> np.ndarray:
+    """(T,) speed of a sole point for the contact hysteresis (m/s): the moving average (``filter_s``)
+    of |d position / dt|.
+
+    ``motion_cutoff_hz`` (see the module doc): that raw speed is capped by the largest speed of
+    the zero-phase low-passed position within ``motion_window_s`` either side. Jitter raises the
+    raw speed (the norm rectifies it) but not the low-passed one, so a foot at rest stays slow; where
+    the foot really moves the cap is above the raw speed, whose (earlier) lift-off the window lets
+    through. It also caps the one-sided differences of the clip's first and last frames."""
     v = np.gradient(position, 1.0 / rate_hz, axis=0)
-    s = np.linalg.norm(v, axis=1)
-    return _moving_average(s, max(1, round(filter_s * rate_hz)))
+    raw = _moving_average(np.linalg.norm(v, axis=1), max(1, round(filter_s * rate_hz)))
+    if not motion_cutoff_hz:
+        return raw
+    # mirrored ends: the odd extension turns a jittered first/last frame into a slope (~0.7 m/s)
+    smooth_pos = lowpass(position, rate_hz, motion_cutoff_hz, padtype="even")
+    smooth = np.linalg.norm(np.gradient(smooth_pos, 1.0 / rate_hz, axis=0), axis=1)
+    return np.minimum(raw, maximum_filter1d(smooth, 2 * round(motion_window_s * rate_hz) + 1, mode="nearest"))
 
 
 def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarray], rate_hz: float,
@@ -164,7 +201,7 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
         for x in pts:
             fz = float(o.floor_z) if o.floor_z is not None else float(np.percentile(x[:, 2], o.floor_percentile))
             h = x[:, 2] - fz
-            v = foot_speed(x, rate_hz, o.speed_filter_s)
+            v = foot_speed(x, rate_hz, o.speed_filter_s, o.motion_cutoff_hz, o.motion_window_s)
             down |= hysteresis_contact(h, v, o)
             hs.append(h)
             vs.append(v)

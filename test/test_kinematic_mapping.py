@@ -21,6 +21,7 @@ from retarget_ros.support_phases import (
     SupportOptions,
     detect_support,
     hysteresis_contact,
+    runs,
 )
 from retarget_ros.zmp_mapping import (
     blend_phase_changes,
@@ -90,6 +91,53 @@ def test_short_shuffle_is_merged_into_the_stance_by_default():
     kept = detect_support(sole, R, RATE, SupportOptions(floor_z=0.0, min_swing_s=0.05))
     assert kept.support[mid] == RIGHT
     assert len([f for f in kept.footprints if f.foot == "left"]) == 2
+
+
+JITTER_PROOF = SupportOptions(floor_z=0.0, motion_cutoff_hz=5.0)
+
+
+def _jittery_left_foot(rate: float, seconds: float, swing: tuple[float, float] | None, seed: int = 0):
+    """Feet of a 120 Hz capture subsampled to ``rate``: the left sole jitters like the CMU modern
+    dance's left toe (a 30 Hz, 2 cm wobble plus noise) and swings (8 cm up, 30 cm forward) over
+    ``swing`` (s); the right foot is still."""
+    t = np.arange(int(round(seconds * 120.0))) / 120.0
+    rng = np.random.default_rng(seed)
+    jitter = np.clip(rng.normal(0.0, 0.008, (len(t), 3)), -0.02, 0.02) * [1.0, 1.0, 0.3]
+    jitter[:, 0] += 0.02 * np.sin(2 * np.pi * 30.0 * t + 0.3)
+    lh = 0.008 + jitter[:, 2]
+    lx = jitter[:, 0]
+    if swing is not None:
+        u = np.clip((t - swing[0]) / (swing[1] - swing[0]), 0.0, 1.0)
+        lh = lh + 0.08 * np.sin(np.pi * u)
+        lx = lx + 0.3 * u * u * (3 - 2 * u)
+    sole, R = _feet(len(t), lh, np.full(len(t), 0.008))
+    sole["left"][:, 0], sole["left"][:, 1] = lx, 0.1 + jitter[:, 1]
+    step = int(round(120.0 / rate))
+    return {f: p[::step] for f, p in sole.items()}, {f: r[::step] for f, r in R.items()}
+
+
+def test_jitter_on_a_foot_at_rest_does_not_release_it():
+    # +-2 cm at 30 Hz reads 2-3 m/s as raw speed (the rectified norm, averaged); the cap by the
+    # low-passed position's speed keeps the foot down (the old speed alone: several false swings)
+    sole, R = _jittery_left_foot(120.0, 3.0, swing=None)
+    sup = detect_support(sole, R, 120.0, JITTER_PROOF)
+    assert sup.contact["left"].all()
+    assert len([f for f in sup.footprints if f.foot == "left"]) == 1
+
+
+def test_jittery_foot_gives_the_same_stances_at_120_and_30_hz():
+    stances = {}
+    for rate in (120.0, 30.0):
+        sole, R = _jittery_left_foot(rate, 3.0, swing=(1.2, 1.7))
+        sup = detect_support(sole, R, rate, JITTER_PROOF)
+        stances[rate] = np.array([(a / rate, (b + 1) / rate) for a, b in runs(sup.contact["left"])])
+    # the raw speed alone (motion_cutoff_hz None): no left stance at 120 Hz, these two at 30 Hz
+    assert len(stances[120.0]) == len(stances[30.0]) == 2
+    lift_off, touch_down = stances[120.0][0, 1] - stances[30.0][0, 1], stances[120.0][1, 0] - stances[30.0][1, 0]
+    assert abs(touch_down) <= 2 / 30.0 + 1e-9  # within two frames at 30 Hz
+    # the jitter-raised raw speed may release up to motion_window_s before the low-passed one (the
+    # window keeps the old lift-off timing the downstream stages were tuned on; 0 s: within a frame)
+    assert -JITTER_PROOF.motion_window_s - 1 / 30.0 - 1e-9 <= lift_off <= 1 / 30.0 + 1e-9
 
 
 def test_unreachable_swing_sole_gives_up_orientation_before_height():
