@@ -22,18 +22,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..support_polygon import sole_corners_3d
+
 FEET = ("left", "right")
 
 
-def sole_corners(p_sole: np.ndarray, R_sole: np.ndarray, length: float, width: float) -> np.ndarray:
-    """(4, 3) sole corners from a sole pose (position, rotation; x heel->toe)."""
-    hx, hy = 0.5 * length, 0.5 * width
-    local = np.array([[hx, hy, 0.0], [hx, -hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0]])
-    return np.asarray(p_sole, float) + local @ np.asarray(R_sole, float).T
-
-
 def lowest_corner_height(p_sole, R_sole, length: float, width: float) -> float:
-    return float(np.min(sole_corners(p_sole, R_sole, length, width)[:, 2]))
+    """Height of the lowest corner of the sole rectangle at one pose (position, rotation)."""
+    return float(np.min(sole_corners_3d(p_sole, R_sole, length, width)[:, 2]))
 
 
 class SwingGuard:
