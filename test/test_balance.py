@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from retarget_ros.balance import (BalanceController, FootImpedance, OrientationPI, PelvisZmpController,
-                                  desired_normal_forces, load_gains)
+                                  default_gains, desired_normal_forces, load_gains)
 from retarget_ros.footprint import DOUBLE, LEFT, RIGHT
 from retarget_ros.perform import perform, synthetic_step_motion, synthetic_sway_motion
 from retarget_ros.robot_model import RobotModel
@@ -363,6 +363,27 @@ def test_capture_point_term_brakes_a_pelvis_faster_than_planned():
     assert offsets[True] < -0.004
 
 
+def test_zmp_ramp_in_limits_the_start_push_and_reaches_full_gain():
+    """A transient ZMP error at the first ticks (a clip entered mid-stride) saturates the ZMP term
+    without the ramp; with zmp_ramp_s the offset after 0.05 s is a fraction of it, and after the
+    ramp the term has its full gain (same offset rate as without the ramp)."""
+    dt = 0.005
+    off = {}
+    rate_late = {}
+    for ramp in (0.0, 0.25):
+        c = PelvisZmpController(kp=(2.0, 2.0), kq=(4.0, 4.0), zmp_filter_tau=0.0, zmp_ramp_s=ramp)
+        for i in range(10):  # 0.05 s of a measured ZMP 150 mm ahead of the desired one, pelvis on plan
+            c.update(dt, [0.0, 0.0], [0.15, 0.0], [0.0, 0.0], [0.0, 0.0])
+        off[ramp] = c.offset[0]
+        c.offset[:] = 0.0
+        for i in range(60):  # past the ramp
+            c.update(dt, [0.0, 0.0], [0.01, 0.0], [0.0, 0.0], [0.0, 0.0])
+        rate_late[ramp] = c.last["zmp_term"][0]
+    assert off[0.0] == pytest.approx(0.3 * 0.05)  # saturated at max_speed
+    assert 0.0 < off[0.25] < 0.3 * off[0.0]
+    assert rate_late[0.25] == pytest.approx(rate_late[0.0]) and rate_late[0.0] == pytest.approx(0.02)
+
+
 def test_walk_preset_loads_and_applies():
     from retarget_ros.errors import ConfigError
     from retarget_ros.presets import load_preset
@@ -371,5 +392,7 @@ def test_walk_preset_loads_and_applies():
     k = p.kinematic_options()
     assert k.lower.heel_rise_s == 0.15 and k.lower.swing_lift_sunk_soles and k.lower.swing_clearance_m == 0.08
     assert p.balance["enabled"]["swing_guard"] is True
+    assert p.balance["pelvis_zmp"]["zmp_ramp_s"] > 0 and p.balance["foot_impedance"]["rotational"] is True
+    assert default_gains()["pelvis_zmp"]["zmp_ramp_s"] == 0.0  # off outside the preset
     with pytest.raises(ConfigError):
         load_preset("no_such_preset")

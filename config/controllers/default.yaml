@@ -28,6 +28,10 @@
         # walk preset, median fall time over 200/250/333 Hz G1 1.17 -> 1.05 s, Talos 2.21 -> 1.90 s
         capture_point: false
         velocity_filter_tau: 0.03   # s, low-pass on the differenced pelvis estimate
+        # not in the paper: the ZMP term ramps in linearly over this time after the first tick (0 = off).
+        # For clips entered mid-stride (no settle hold), whose first contacts give transient ZMP readings;
+        # on in the walk preset, see there and retarget_ros/balance/pelvis_zmp.py
+        zmp_ramp_s: 0.0
       # Eq. 14: phi_ref = phi_d + kP (phi_d - phi) + kI * integral(phi_d - phi)
       orientation:
         kP: [0.3, 0.3]

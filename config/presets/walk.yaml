@@ -5,8 +5,18 @@
 #   no preset:                                   G1 0.68 s, Talos 0.72 s
 #   lower_body only (heel rise, lift, clearance): G1 1.02 s, Talos 1.45 s
 #   + balance.enabled.swing_guard (= the preset): G1 1.17 s, Talos 2.21 s
-#   (bench_real_clips --preset walk, 200 Hz only: G1 1.18 s, Talos 2.21 s; controllers off G1 2.35 s,
-#   Talos 2.08 s: on G1 the controllers still shorten the walk)
+#   + pelvis_zmp.zmp_ramp_s 0.25 and foot_impedance.rotational (issue 7, walk2): median over 7 rates
+#   200/215/225/240/250/285/333 Hz, before -> after: G1 1.18 -> 2.30 s (one rate no fall), Talos
+#   2.03 -> 2.47 s (every rate >= 2.23 s; before 1.94..3.23 s). Alone: ramp G1 2.02 s, Talos 1.93 s;
+#   rotational G1 1.15 s, Talos 1.90 s: the two together. The ramp: a clip entered mid-stride has no
+#   settle hold, the first contacts' ZMP readings saturated the ZMP term (pelvis 23 mm forward in
+#   0.1 s on G1, the robot left the first double support too fast and tipped on the stance toe).
+#   The rotational landing compliance lets a landing sole pitch/roll to its ankle torque instead of
+#   landing on an edge. Other variants measured (5 rates, with the ramp): pelvis-term ramp, max_speed
+#   0.1, orientation kP 0.6, landing feedback for the feet down at the first tick, edge_margin
+#   10/20 mm zmp_off: all worse or within noise.
+#   (bench_real_clips --preset walk, 200 Hz only, before: G1 1.18 s, Talos 2.21 s; controllers off G1
+#   2.35 s, Talos 2.08 s: on G1 the controllers still shortened the walk)
 # Costs: the lower_body options took the Talos demo clip from 99.5 to 90.7 % measured ZMP inside
 # (swing_clearance_m) and made the G1 modern dance fall at 2.27 s instead of 5.71 s (heel_rise_s);
 # swing_guard alone on every clip: Talos demo clip ZMP RMS 46 -> 59 mm, others within noise.
@@ -19,3 +29,7 @@
     balance:              # merged over config/controllers/default.yaml
       enabled:
         swing_guard: true
+      pelvis_zmp:
+        zmp_ramp_s: 0.25    # s, ZMP term ramp-in after the (moving) start
+      foot_impedance:
+        rotational: true    # landing sole yields in roll/pitch to its ankle torque

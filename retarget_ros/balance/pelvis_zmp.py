@@ -47,6 +47,16 @@ time). With it off (G1, first 5 s of the modern dance, 20 N x 0.2 s lateral / 30
 trunk pushes at 2 s): both survived, both fell with the hold and open loop; Talos, same clip,
 undisturbed: measured ZMP inside 94.8 -> 97.9 %, RMS 101 -> 61 mm (open loop falls at 2.1 s).
 The offset is limited to ``max_offset`` and its rate to ``max_speed``.
+
+``zmp_ramp_s`` (not in the paper; walk preset 0.25 s, default 0 = off) scales the ZMP term
+linearly from 0 to 1 over that time after the first tick. A clip entered mid-stride (perform's
+moving start) has no settle hold: the first contacts give transient ZMP readings (FunctionalWalk
+G1: filtered e_p -163 mm at 0.05 s), the term saturated at ``max_speed`` and pushed the pelvis
+23 mm forward in 0.1 s; the robot left the double support ~0.2 m/s too fast and tipped on the
+toe edge. Measured with the walk preset (median fall time over 7 control rates 200..333 Hz):
+G1 1.18 -> 2.02 s, Talos 2.03 -> 1.93 s alone, with ``foot_impedance.rotational`` G1 2.30 s,
+Talos 2.47 s (see config/presets/walk.yaml). Ramping the pelvis-position term too was worse on
+Talos (5 rates: 2.62 -> 1.91 s; G1 2.05 -> 2.14 s), so it is not an option.
 """
 
 from __future__ import annotations
@@ -57,7 +67,8 @@ import numpy as np
 class PelvisZmpController:
     def __init__(self, kp=(2.0, 2.0), kq=(4.0, 4.0), zmp_sign: float = 1.0, zmp_filter_tau: float = 0.1,
                  max_offset: float = 0.05, max_speed: float = 0.3, edge_margin: float = 0.0,
-                 edge_action: str = "freeze", capture_point: bool = False, velocity_filter_tau: float = 0.03):
+                 edge_action: str = "freeze", capture_point: bool = False, velocity_filter_tau: float = 0.03,
+                 zmp_ramp_s: float = 0.0):
         self.kp = np.broadcast_to(np.asarray(kp, float), (2,)).copy()
         self.kq = np.broadcast_to(np.asarray(kq, float), (2,)).copy()
         self.sign = float(zmp_sign)
@@ -68,6 +79,7 @@ class PelvisZmpController:
         self.edge_action = str(edge_action)
         self.capture_point = bool(capture_point)
         self.velocity_filter_tau = float(velocity_filter_tau)
+        self.zmp_ramp_s = float(zmp_ramp_s)  # linear ramp-in of the ZMP term from the first tick
         self.omega: float | None = None  # sqrt(g / CoM height), set by the BalanceController
         self.reset()
 
@@ -77,7 +89,12 @@ class PelvisZmpController:
         self.zmp_desired_filtered: np.ndarray | None = None
         self.pelvis_velocity_filtered: np.ndarray | None = None
         self._pelvis_last: np.ndarray | None = None
+        self.elapsed = 0.0  # s since the first update (for the ramp-in)
         self.last = {}
+
+    @staticmethod
+    def _ramp(elapsed: float, ramp_s: float) -> float:
+        return 1.0 if ramp_s <= 0 else float(np.clip(elapsed / ramp_s, 0.0, 1.0))
 
     def measured_velocity(self, dt: float, pelvis_measured) -> np.ndarray:
         """Pelvis xy velocity by differences of the measured pelvis, first-order low-passed
@@ -124,8 +141,9 @@ class PelvisZmpController:
             # capture-point (DCM) error: a pelvis that is on plan but too fast will be off plan
             # by e_v/omega; the position loop then brakes it before the ZMP runs to the sole edge
             e_q = e_q + (vd - self.measured_velocity(dt, pelvis_measured)) / self.omega
-        zmp_term = -self.sign * self.kp * e_p
+        zmp_term = -self.sign * self.kp * e_p * self._ramp(self.elapsed, self.zmp_ramp_s)
         pelvis_term = self.kq * e_q
+        self.elapsed += dt
         u = vd + zmp_term + pelvis_term
         off_dot = np.clip(u - vd, -self.max_speed, self.max_speed)
         self.offset = np.clip(self.offset + off_dot * dt, -self.max_offset, self.max_offset)
