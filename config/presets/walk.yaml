@@ -8,7 +8,9 @@
 #   + pelvis_zmp.zmp_ramp_s 0.25 and foot_impedance.rotational (issue 7, walk2): median over 7 rates
 #   200/215/225/240/250/285/333 Hz, before -> after: G1 1.18 -> 2.30 s (one rate no fall), Talos
 #   2.03 -> 2.47 s (every rate >= 2.23 s; before 1.94..3.23 s). Alone: ramp G1 2.02 s, Talos 1.93 s;
-#   rotational G1 1.15 s, Talos 1.90 s: the two together. The ramp: a clip entered mid-stride has no
+#   rotational G1 1.15 s, Talos 1.90 s: the two together. The fall time (base height) lags the loss
+#   of balance: the sim CoM first 10 cm off the planned one (200/250/333 Hz) went G1 0.71/0.69/0.69 s
+#   -> never/1.52/2.55 s, Talos 0.84/0.76/0.87 -> 1.61/2.05/1.66 s. The ramp: a clip entered mid-stride has no
 #   settle hold, the first contacts' ZMP readings saturated the ZMP term (pelvis 23 mm forward in
 #   0.1 s on G1, the robot left the first double support too fast and tipped on the stance toe).
 #   The rotational landing compliance lets a landing sole pitch/roll to its ankle torque instead of
