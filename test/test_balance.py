@@ -396,3 +396,43 @@ def test_walk_preset_loads_and_applies():
     assert default_gains()["pelvis_zmp"]["zmp_ramp_s"] == 0.0  # off outside the preset
     with pytest.raises(ConfigError):
         load_preset("no_such_preset")
+
+
+def test_stance_ankle_compliance_yields_only_to_the_torque_error_against_the_planned_cop():
+    """foot_impedance.stance_rotational: a held stance foot keeps its height offset but its sole
+    rolls/pitches with the torque error (measured - planned CoP torque): no error, no rotation; a
+    toe-edge torque beyond the plan pitches the sole the way the torque pushes it."""
+    from retarget_ros.balance.foot_impedance import FootImpedance
+
+    imp = FootImpedance(stance_rotational=True)
+    f = {"left": 300.0, "right": 0.0}
+    planned = {"left": np.array([0.0, -0.02 * 300.0]), "right": np.zeros(2)}  # CoP 2 cm ahead
+    for _ in range(200):
+        out = imp.update(0.005, f, f, {"left": np.array([0.0, -6.0, 0.0]), "right": np.zeros(3)},
+                         hold={"left": True, "right": True}, torque_desired=planned)
+    assert out["left"] == (0.0, 0.0, 0.0)
+    for _ in range(200):
+        out = imp.update(0.005, f, f, {"left": np.array([0.0, -30.0, 0.0]), "right": np.zeros(3)},
+                         hold={"left": True, "right": True}, torque_desired=planned)
+    assert out["left"][0] == 0.0 and out["left"][2] < -0.01  # pitched with the (negative) torque
+    assert FootImpedance().update(0.005, f, f, {"left": np.array([0.0, -30.0, 0.0]), "right": np.zeros(3)},
+                                  hold={"left": True, "right": True})["left"] == (0.0, 0.0, 0.0)  # off: held
+
+
+def test_planned_cop_torque_matches_the_measured_torque_convention():
+    """The controller's planned-CoP torque, read back through FootWrench.cop's convention, gives
+    the desired ZMP's position on the single-support sole (clipped to the sole)."""
+    from retarget_ros.balance.controller import BalanceController, DesiredFrame
+    from retarget_ros.footprint import LEFT
+    from retarget_ros.perform import synthetic_sway_motion
+
+    robot = RobotModel.load("g1")
+    ctrl = BalanceController(robot, synthetic_sway_motion(robot, duration_s=1.0))
+    des = DesiredFrame()
+    des.support, des.zmp = LEFT, np.array([0.33, 0.11])
+    yaw = 0.3
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1.0]])
+    tau = ctrl._planned_cop_torque("left", des, 300.0, np.array([0.3, 0.1, 0.0]), R)
+    local = R.T @ np.array([0.03, 0.01, 0.0])
+    assert np.allclose([-tau[1] / 300.0, tau[0] / 300.0], local[:2])
+    assert np.allclose(ctrl._planned_cop_torque("right", des, 300.0, np.zeros(3), np.eye(3)), 0.0)

@@ -46,6 +46,7 @@
         stiffness: 30000.0      # N/m
         max_offset: 0.02        # m
         rotational: false       # roll/pitch compliance to the ankle torque
+        stance_rotational: false  # ... kept through the stance, on the error to the planned CoP's torque (not in the paper)
         rot_inertia: 0.5
         rot_damping: 30.0
         rot_stiffness: 300.0

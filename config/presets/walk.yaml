@@ -19,6 +19,11 @@
 #   10/20 mm zmp_off: all worse or within noise.
 #   (bench_real_clips --preset walk, 200 Hz only, before: G1 1.18 s, Talos 2.21 s; controllers off G1
 #   2.35 s, Talos 2.08 s: on G1 the controllers still shortened the walk)
+#   + foot_impedance.stance_rotational (the stance ankle yields to its torque error against the
+#   planned CoP; in single support the Talos sole rocked on its toe edge at ~28 Hz): median over 7
+#   rates 200/215/240/250/285/333/400 Hz, G1 2.30 -> 2.45 s, Talos 2.47 -> 2.96 s. On every clip it
+#   costs Talos (demo clip measured inside 99.5 -> 89.3 %, modern dance falls at 3.87 s instead of
+#   6.12 s; G1 demo 99.8 -> 100 %), hence only here.
 # Costs: the lower_body options took the Talos demo clip from 99.5 to 90.7 % measured ZMP inside
 # (swing_clearance_m) and made the G1 modern dance fall at 2.27 s instead of 5.71 s (heel_rise_s);
 # swing_guard alone on every clip: Talos demo clip ZMP RMS 46 -> 59 mm, others within noise.
@@ -35,3 +40,4 @@
         zmp_ramp_s: 0.25    # s, ZMP term ramp-in after the (moving) start
       foot_impedance:
         rotational: true    # landing sole yields in roll/pitch to its ankle torque
+        stance_rotational: true  # ... and the stance sole to its torque error against the planned CoP

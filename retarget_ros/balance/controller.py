@@ -261,6 +261,17 @@ class BalanceController:
         h_plan = lowest_corner_height(foot_pos[swing], foot_R[swing], L, W)
         return self.swing_guard.update(dt, swing, h_plan, low[swing] - low[stance])
 
+    def _planned_cop_torque(self, foot: str, des: DesiredFrame, force: float, sole_pos, sole_R) -> np.ndarray:
+        """(roll, pitch) torque about the sole centre, sole axes, of the planned centre of pressure
+        of ``foot`` carrying ``force``: the desired ZMP in single support on this foot (clipped to
+        the sole), the sole centre otherwise (same sign as the measured ``torque_sole``)."""
+        if force <= 0.0 or des.support != (LEFT if foot == "left" else RIGHT) or not np.all(np.isfinite(des.zmp)):
+            return np.zeros(2)
+        d = np.asarray(sole_R, float).T @ np.array([des.zmp[0] - sole_pos[0], des.zmp[1] - sole_pos[1], 0.0])
+        cx = float(np.clip(d[0], -0.5 * self.robot.foot_length, 0.5 * self.robot.foot_length))
+        cy = float(np.clip(d[1], -0.5 * self.robot.foot_width, 0.5 * self.robot.foot_width))
+        return np.array([cy * force, -cx * force])  # FootWrench.cop: (cx, cy) = (-tau_y, tau_x) / f_z
+
     # ------------------------------------------------------------------ tick
 
     def update(self, t: float, meas, dt: float | None = None):
@@ -334,7 +345,11 @@ class BalanceController:
                 landing = planned_down and t - self._down_since[f] <= self.landing_window and self._down_since[f] > self._t_first
                 active[f] = (not planned_down) or landing
                 f_in[f] = forces[f] if active[f] else fd[f]
-            off = self.foot_impedance.update(dt, f_in, fd, torques, hold={f: not active[f] for f in FEET})
+            tau_des = None
+            if self.foot_impedance.stance_rotational:
+                tau_des = {f: self._planned_cop_torque(f, des, fd[f], foot_pos[f], foot_R[f]) for f in FEET}
+            off = self.foot_impedance.update(dt, f_in, fd, torques, hold={f: not active[f] for f in FEET},
+                                             torque_desired=tau_des)
             for f in FEET:
                 dz, dr, dp = off[f]
                 foot_pos[f][2] += dz

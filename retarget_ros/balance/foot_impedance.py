@@ -23,6 +23,14 @@ The state is integrated semi-implicitly (velocity first) at the control period; 
 clamped to +-``max_offset`` / +-``max_angle``. Roll/pitch compliance (``rotational``) makes the
 ankle yield to its torque about the sole centre (tau_des = 0); off by default because in double
 support the ankle torques are what places the ZMP.
+
+Stance ankle compliance (``stance_rotational``, not in the paper, off by default): the same
+roll/pitch law keeps running through the stance, on the torque error against the torque of the
+planned centre of pressure (single support: the desired ZMP; double support: the sole centre, as
+the paper's ZMP lies on the line between them), so a position-controlled ankle cannot push the
+foot onto an edge. Measured on FunctionalWalk (Talos, walk preset): a stance-ankle tracking error
+of 0.02 rad gave ~100 Nm, more than the foot's 1200 N x 0.105 m; the sole rocked on its toe edge
+at ~28 Hz (normal force 0 <-> 1400 N).
 """
 
 from __future__ import annotations
@@ -67,10 +75,12 @@ class _MSD:
 
 class FootImpedance:
     def __init__(self, mass=10.0, damping=1500.0, stiffness=30000.0, max_offset=0.02, rotational=False,
-                 rot_inertia=0.5, rot_damping=30.0, rot_stiffness=300.0, max_angle=0.1, landing_window_s=0.3):
+                 rot_inertia=0.5, rot_damping=30.0, rot_stiffness=300.0, max_angle=0.1, landing_window_s=0.3,
+                 stance_rotational=False):
         self.params = dict(mass=mass, damping=damping, stiffness=stiffness, max_offset=max_offset, rotational=rotational,
                            rot_inertia=rot_inertia, rot_damping=rot_damping, rot_stiffness=rot_stiffness, max_angle=max_angle)
         self.rotational = bool(rotational)
+        self.stance_rotational = bool(stance_rotational)
         self.reset()
 
     def reset(self) -> None:
@@ -80,28 +90,36 @@ class FootImpedance:
         self.last = {}
 
     def update(self, dt: float, force_measured: dict, force_desired: dict, torque_measured: dict | None = None,
-               hold: dict | None = None) -> dict:
+               hold: dict | None = None, torque_desired: dict | None = None) -> dict:
         """Returns per foot (dz (m, up), droll, dpitch (rad, about the sole x/y axes)).
 
         ``force_measured``/``force_desired``: foot -> normal force (N). ``torque_measured``: foot
         -> sole-frame torque (3,) about the sole centre (for the rotational part). ``hold``: foot ->
-        True to keep that foot's offsets unchanged this tick.
+        True to keep that foot's offsets unchanged this tick (with ``stance_rotational`` only the
+        height is held: the sole keeps yielding to ``torque_measured - torque_desired``, foot ->
+        (roll, pitch) torque of the planned centre of pressure; None: 0).
         """
         out = {}
         for f in FEET:
+            t_des = np.zeros(2) if torque_desired is None else np.asarray(torque_desired[f], float)[:2]
             if hold and hold.get(f):  # stance after the landing: keep the offset the landing found
                 self.z[f].v = 0.0
+                if self.stance_rotational and torque_measured is not None:
+                    t = np.asarray(torque_measured[f], float)
+                    out[f] = (self.z[f].x, self.rot[f][0].step(dt, float(t[0] - t_des[0])),
+                              self.rot[f][1].step(dt, float(t[1] - t_des[1])))
+                    continue
                 for r in self.rot[f]:
                     r.v = 0.0
                 out[f] = (self.z[f].x, self.rot[f][0].x, self.rot[f][1].x)
                 continue
             dz = self.z[f].step(dt, float(force_measured[f]) - float(force_desired[f]))
             dr = dp = 0.0
-            if self.rotational and torque_measured is not None:
+            if (self.rotational or self.stance_rotational) and torque_measured is not None:
                 t = np.asarray(torque_measured[f], float)
                 # yield to the torque: a positive torque about x (ground pushing the foot to roll +)
-                dr = self.rot[f][0].step(dt, float(t[0]))
-                dp = self.rot[f][1].step(dt, float(t[1]))
+                dr = self.rot[f][0].step(dt, float(t[0] - t_des[0]))
+                dp = self.rot[f][1].step(dt, float(t[1] - t_des[1]))
             out[f] = (dz, dr, dp)
         self.last = {"offsets": out, "force_error": {f: float(force_measured[f]) - float(force_desired[f]) for f in FEET}}
         return out
