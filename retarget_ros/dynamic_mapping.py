@@ -74,6 +74,20 @@ salsa 56.3 -> 55.0 %; Talos default 95.4 -> 99.4 %, modern 81.2 -> 94.8 %, walk 
 salsa 69.8 -> 67.1 %; MuJoCo fall times within 0.05 s; pelvis RMS to the scaled actor grows
 (G1 modern 31 -> 58 mm, still below Nakaoka's 67 mm).
 
+Riding targets (``swing_ride_targets``, off): without it a riding leg corrects (1 - riding) of its
+error towards its UNMOVED sole target in every iteration, so its sole offset shrinks by a factor
+riding per iteration and only frames with riding ~1 keep it: the ramp of ``swing_ride_ramp_s``
+becomes a jump of 2-3 frames. With it the error is measured from the target moved by riding x
+the pelvis shift, so the sole follows the ramp. That jump is the swing-foot spike at the CMU
+modern dance's left lift-off at 4.64 s (demo clip, G1, left leg near its ankle-pitch limit:
+sole 0.38 -> 1.07 m/s within 20 ms, planned ZMP 0.37 m out with the support option
+``motion_cutoff_hz`` 5, 0.05 m without); with it 0.56 m/s at most and the ZMP inside there.
+Measured (bench_real_clips, on vs off, planned multibody ZMP inside): G1 default 99.2 -> 99.8 %
+(MuJoCo controllers off 96.6 -> 98.3 %), walk 91.0 -> 93.1 %, but modern 91.5 -> 90.0 % (MuJoCo
+controllers off: falls at 1.54 s instead of 5.62 s), salsa 55.0 -> 51.5 %; Talos modern 94.2 ->
+95.3 %, salsa 67.5 -> 66.8 %, default and walk unchanged. A 0.2 s ramp with it: G1 salsa 55.5 %
+but modern 85.7 %, walk 88.9 %. Hence off.
+
 Moving ends (``pin_moving_ends``, on; not in the paper): an end of the clip where the input CoM
 moves faster than ``moving_end_speed`` (a clip trimmed mid-walk or mid-step) is pinned to the
 input CoM in the CoM boundary-value problem instead of padded steady (com_solver.solve_com
@@ -164,6 +178,7 @@ class DynamicOptions:
     swing_rides_pelvis: bool = False  # swing legs keep their angles (soles move with the pelvis shift) instead of holding the pelvis back (not in the paper; off: measured worse in MuJoCo, see the module doc)
     swing_ride_ramp_s: float = 0.1  # ... fading in after lift-off and out before touch-down over this time
     swing_rides_at_limits: bool = True  # ... only where the swing leg of the input has a joint at a limit (held at a limit it cannot follow the pelvis anyway)
+    swing_ride_targets: bool = False  # a riding leg's sole error is measured from its target moved by riding x the pelvis shift, so the sole follows the ramp (off: measured mixed, see the module doc)
     batched_kinematics: bool = True  # legs evaluated for all frames at once (False: pinocchio frame by frame, the reference)
     reach_relief_rounds: int = 3  # rounds lowering the pelvis where the legs cannot reach the CoM (0: off; see map_dynamic)
     reach_relief_max_m: float = 0.10  # total lowering cap
@@ -584,6 +599,8 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
                            max(opt.damping, 1e-12) + 1e-3 * e2)
+        # a riding leg follows (1 - riding) of the step and corrects that much of its sole error
+        # (from its riding target with swing_ride_targets); riding 1: it keeps its angles
         keep = 1.0 if riding is None else 1.0 - riding[k]
         A.append(X[:, :, :2] * keep[..., None, None] if riding is not None else X[:, :, :2])
         W.append(X[:, :, 2] * keep[..., None] if riding is not None else X[:, :, 2])
@@ -649,6 +666,19 @@ def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np
             to_land = (b + 1 - i) if b < T - 1 else np.full(len(i), np.inf)
             w[a:b + 1] = smoothstep(np.minimum(from_lift, to_land) / n)
         out.append(w)
+    return out
+
+
+def _riding_targets(target_pos: np.ndarray, riding, pelvis_xy: np.ndarray, pelvis_in: np.ndarray, opt) -> np.ndarray:
+    """With ``opt.swing_ride_targets``: (2,T,3) sole targets with each leg's moved by ``riding[k]``
+    (T,) x the pelvis xy shift from the input so far, so a riding sole goes with that fraction of
+    the shift (see the module doc); else ``target_pos`` as it is."""
+    if riding is None or not opt.swing_ride_targets:
+        return target_pos
+    out = target_pos.copy()
+    shift = pelvis_xy - pelvis_in
+    for k in range(2):
+        out[k][:, :2] += riding[k][:, None] * shift
     return out
 
 
@@ -732,7 +762,7 @@ def _leg_joint_steps(A, W, d, free=None) -> list:
 
 def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding=None) -> None:
     """One damped, limit-aware Newton step of the legs alone (pelvis fixed) towards the soles;
-    legs ``riding`` the pelvis keep (that fraction of) their angles."""
+    legs ``riding`` the pelvis take (1 - that fraction) of the step."""
     err = _foot_errors(kin, target_pos, target_R)
     wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
     for k in range(2):
@@ -936,8 +966,9 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                         return None
                 t2 = time.perf_counter()
                 timings["com_solver"] += t2 - t1
-                d, clamped, reach_mask = _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, leg_q, leg_c,
-                                                          all_leg_q, lo, hi, opt, riding)
+                ride_pos = _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt)
+                d, clamped, reach_mask = _resolution_step(kin, q, com_des, ride_pos, target_R, base_xy_to_local, leg_q,
+                                                          leg_c, all_leg_q, lo, hi, opt, riding)
                 nd = np.linalg.norm(d, axis=1)
                 reach_limited = int(reach_mask.sum())
                 step_sum += nd
@@ -1028,7 +1059,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             smoothed = int(np.sum(w > 1e-3))
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding)
+                _legs_only_step(kin, q, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt), target_R, leg_q, leg_c,
+                                lo, hi, opt, riding)
         timings["resolution"] += time.perf_counter() - t0
 
     # ---- not in the paper: the per-frame resolution (step caps, reach limits, joint limits) leaves
@@ -1043,7 +1075,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             q[:, 0:2] = pelvis_in + _lowpass(q[:, 0:2] - pelvis_in, rate, opt.smooth_pelvis_hz)
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, riding)
+                _legs_only_step(kin, q, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt), target_R, leg_q, leg_c,
+                                lo, hi, opt, riding)
         if opt.smooth_swing_hz:
             sup_codes = np.asarray(motion.support)
             for k, bit in enumerate((1, 2)):

@@ -51,6 +51,13 @@ modern 94.2 -> 94.4 %, salsa 67.5 -> 67.9 %, walk 97.8 = 97.8 %; bench_kinematic
 unchanged (G1 modern velocity violations 10 = 10: they come from the pirouette's one-frame
 re-footings, which the glide rule makes). The G1 loses where the left foot, now one 4.6 s stance,
 lifts off (4.70 s: swing-foot velocity spike, planned ZMP 0.37 m out) and at the clip start.
+The spike is the dynamic mapping's riding swing leg (its ramp collapsed to a 2-3 frame jump; the
+kinematic swing targets are the same with and without the option): with the dynamic mapping's
+``swing_ride_targets`` it goes, G1 default 97.4 -> 98.6 %, modern 86.7 -> 90.5 %, still below the
+91.5 / 99.2 % without both. The rest are double-support frames (0.01-0.04, 0.94, 1.27, 3.13 s,
+35-45 mm out), not analysed; there the left footprint, now starting at frame 0, roots the
+footprint chain, and the Eq. 2 hip correction in its (turned-out) heading frame puts the robot
+feet 0.36 m apart instead of 0.24 m.
 A 0 s window (the low-passed speed alone) gives the stances within a frame at 120/60/30 Hz but
 G1 walk 71.2 %, modern 78.0 %.
 

@@ -262,6 +262,36 @@ def test_swing_leg_inside_its_limits_keeps_its_sole(g1):
     assert np.max(np.abs(p_swing - motion.left_foot_position[0])) < 2e-3  # the swing sole did not ride along
 
 
+def test_riding_sole_follows_the_ramp_after_lift_off(g1):
+    """swing_ride_targets: after a lift-off the riding weight ramps in (smoothstep over
+    swing_ride_ramp_s) and the swing sole goes with that fraction of the pelvis shift. Without it
+    the per-iteration correction towards the unmoved target shrinks the offset by the weight in
+    every iteration, so mid-ramp frames keep almost none of it and the sole jumps at the end of
+    the ramp (the swing-foot spike at the CMU modern dance's lift-off)."""
+    from retarget_ros.dynamic_mapping import _near_limits, _swing_riding
+
+    motion = _stance_with_leg_out(g1)
+    lift = 60
+    motion.support = motion.support.copy()
+    motion.support[:lift] = DOUBLE  # both feet down (the raised left sole held), then right only
+    opt = DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, smooth_constrained_s=0.0)
+    ch = g1.leg_chain("left")
+    w = (_swing_riding(np.asarray(motion.support), RATE, opt.swing_ride_ramp_s)[0]
+         * _near_limits(motion.q_joints[:, g1.leg_joint_ids["left"]], ch.q_lower, ch.q_upper, RATE, opt.swing_ride_ramp_s))
+    mid = np.flatnonzero((w > 0.3) & (w < 0.7))
+    assert len(mid) >= 2
+    ratio = {}
+    for on in (False, True):
+        res = map_dynamic(motion, g1, dataclasses.replace(opt, swing_ride_targets=on))
+        shift = res.motion.pelvis_position[:, :2] - motion.pelvis_position[:, :2]
+        moved = res.motion.left_foot_position[:, :2] - motion.left_foot_position[:, :2]
+        assert np.linalg.norm(shift[mid], axis=1).min() > 0.01  # the pelvis did move there
+        ratio[on] = np.einsum("ti,ti->t", moved[mid], shift[mid]) / np.einsum("ti,ti->t", shift[mid], shift[mid])
+        print(f"swing_ride_targets={on}: riding {np.round(w[mid], 2)}, sole/pelvis shift {np.round(ratio[on], 2)}")
+    assert np.allclose(ratio[True], w[mid], atol=0.1)  # the sole follows the ramp
+    assert np.all(ratio[False] < 0.5 * w[mid])  # the old correction: the sole lags far behind it
+
+
 def test_non_convergence_is_a_status(g1):
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
     res = map_dynamic(motion, g1, DynamicOptions(max_iterations=1))
