@@ -44,4 +44,5 @@ balance_controller:
     pelvis_zmp_enabled: true
     orientation_enabled: true
     foot_impedance_enabled: true
-    swing_guard_enabled: false  # not in the paper: swing-sole height guard (config/presets/walk.yaml)
+    # swing_guard_enabled (not in the paper: swing-sole height guard) defaults to the gains file's
+    # enabled map, off in config/controllers/default.yaml and on in config/presets/walk.yaml

@@ -52,6 +52,7 @@ def add_parsers(sub) -> None:
     d.add_argument("--domain-id", type=int)
     d.add_argument("--timeout", type=float, default=900.0)
     d.add_argument("--no-video", action="store_true", help="skip the rendered image strip")
+    d.add_argument("--preset", help="clip preset, config/presets/NAME.yaml or a path (e.g. walk: gait clips)")
     d.set_defaults(func=cmd_demo)
 
 

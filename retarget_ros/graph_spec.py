@@ -18,10 +18,14 @@ NODE_MODULES = {
 }
 FRAME_CONSUMERS = ("human_zmp_estimator", "kinematic_mapper")
 ROBOT_NODES = {"kinematic_mapper", "dynamic_mapping_service", "robot_bridge", "balance_controller"}
+PRESET_NODES = ("kinematic_mapper", "balance_controller")  # a clip preset's lower-body options, balance gains
 
 
 def graph_nodes(names: list[str] | None = None, source: str | None = None, robot: str = "g1",
-                overrides: dict[str, dict] | None = None, graph_config: str | Path | None = None) -> list[NodeSpec]:
+                overrides: dict[str, dict] | None = None, graph_config: str | Path | None = None,
+                preset: str | None = None) -> list[NodeSpec]:
+    """NodeSpecs of the graph (``names``: a subset); ``preset``: config/presets/NAME.yaml (or a
+    path) for the nodes it configures (retarget_ros.presets)."""
     names = list(NODE_MODULES) if not names else names
     unknown = [n for n in names if n not in NODE_MODULES]
     if unknown:
@@ -34,6 +38,8 @@ def graph_nodes(names: list[str] | None = None, source: str | None = None, robot
         params = dict((overrides or {}).get(name, {}))
         if name in ROBOT_NODES:
             params.setdefault("robot", str(robot_yaml))
+        if preset and name in PRESET_NODES:
+            params.setdefault("preset", str(preset))
         if name == "mocap_player":
             if source:
                 params["source"] = str(Path(source).resolve())

@@ -126,13 +126,11 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
         sim.scale_body_mass(dist.mass_body or torso, dist.mass_factor)
     ctrl = BalanceController(robot, motion, gains, enabled)
     dt = 1.0 / control_rate_hz
-    v0 = _initial_velocity(motion, robot) if motion.frame_count >= 2 else None
-    # over one frame: the simulation is entered with exactly that frame-0 velocity
-    starts_moving, ends_moving = moving_ends(motion.pelvis_position, motion.rate_hz, window_s=0.0)
-    moving = v0 is not None and (moving_start == "always" or (moving_start == "auto" and starts_moving))
-    if moving:
+    v0, hold_before, hold_after = entry(motion, robot, moving_start, moving_end)
+    moving = v0 is not None
+    if not hold_before:
         settle_before_s = 0.0
-    if moving_end == "auto" and ends_moving:
+    if not hold_after:
         settle_after_s = 0.0
     n_before = int(round(settle_before_s * control_rate_hz))
     n_clip = int(round(motion.duration_s * control_rate_hz))
@@ -208,6 +206,18 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
                          min_margin=min_margin, zmp_rms=zmp_rms, joint_rms=joint_rms, pelvis_rms=pelvis_rms, pelvis_rp_rms=pelvis_rp_rms,
                          peak_normal_force={"left": float(np.max(fz[sl, 0])), "right": float(np.max(fz[sl, 1]))},
                          control_rate_hz=control_rate_hz, wall_time_s=wall, sim_time_s=k_done * dt, series=series)
+
+
+def entry(motion: RobotMotion, robot, moving_start: str = "auto", moving_end: str = "auto"):
+    """How a performance of ``motion`` starts and ends (perform's ``moving_start`` /
+    ``moving_end``; the bridge and controller nodes use the same): (frame-0 velocity to enter the
+    simulation with, or None to start at rest; hold frame 0 still before the clip; hold the last
+    frame after it). A clip that starts in motion (a trimmed walk) is entered moving, not held."""
+    v0 = _initial_velocity(motion, robot) if motion.frame_count >= 2 else None
+    # over one frame: the simulation is entered with exactly that frame-0 velocity
+    starts_moving, ends_moving = moving_ends(motion.pelvis_position, motion.rate_hz, window_s=0.0)
+    moving = v0 is not None and (moving_start == "always" or (moving_start == "auto" and starts_moving))
+    return (v0 if moving else None), not moving, not (moving_end == "auto" and ends_moving)
 
 
 def _initial_velocity(motion: RobotMotion, robot) -> np.ndarray:

@@ -436,3 +436,18 @@ def test_planned_cop_torque_matches_the_measured_torque_convention():
     local = R.T @ np.array([0.03, 0.01, 0.0])
     assert np.allclose([-tau[1] / 300.0, tau[0] / 300.0], local[:2])
     assert np.allclose(ctrl._planned_cop_torque("right", des, 300.0, np.zeros(3), np.eye(3)), 0.0)
+
+
+def test_entry_enters_a_moving_clip_moving_and_holds_a_clip_that_starts_at_rest():
+    """perform.entry (shared by perform() and the bridge / controller nodes): a clip whose pelvis
+    moves at frame 0 is entered with that velocity and not held; one at rest is held still."""
+    from retarget_ros.perform import entry, synthetic_sway_motion
+
+    robot = RobotModel.load("g1")
+    moving = synthetic_sway_motion(robot, duration_s=2.0, amplitude=0.03, ramp_s=0.0)
+    at_rest = synthetic_sway_motion(robot, duration_s=2.0, amplitude=0.03, ramp_s=0.5)
+    v0, hold_before, _ = entry(moving, robot)
+    assert v0 is not None and not hold_before and np.linalg.norm(v0[:2]) > 0.05
+    v0, hold_before, hold_after = entry(at_rest, robot)
+    assert v0 is None and hold_before and hold_after
+    assert entry(moving, robot, moving_start="never")[0] is None

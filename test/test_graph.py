@@ -157,3 +157,13 @@ def test_sigterm_stops_graph_cleanly(synthetic_bag, domain_id, ros_env):
     rest = proc.stdout.read()
     assert proc.wait(30) == 130
     assert "stopped: mocap_player (exit status 0), dynamic_mapping_service (exit status 0)" in rest, rest
+
+
+def test_a_clip_preset_reaches_the_nodes_it_configures():
+    """graph_nodes(preset=...) passes the preset to the kinematic mapper (lower-body options) and
+    the balance controller (gains), and to no other node."""
+    with_preset = {s.name: s.params for s in graph_nodes(None, source="x.mcap", preset="walk")}
+    assert with_preset["kinematic_mapper"]["preset"] == "walk"
+    assert with_preset["balance_controller"]["preset"] == "walk"
+    assert all("preset" not in p for n, p in with_preset.items() if n not in ("kinematic_mapper", "balance_controller"))
+    assert all("preset" not in s.params for s in graph_nodes(None, source="x.mcap"))

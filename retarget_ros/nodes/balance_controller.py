@@ -19,8 +19,10 @@ from retarget_msgs.msg import RobotMotion as RobotMotionMsg
 from sensor_msgs.msg import JointState
 
 from ..balance.controller import CONTROLLERS, EXTENSIONS, BalanceController, load_gains
+from ..perform import entry
+from ..presets import load_preset
 from ..balance.metrics import tracking_figures
-from ..config import resolve_named
+from ..config import merged, resolve_named
 from ..robot_model import RobotModel
 from ..ros import robot_io
 from ..ros.messages import time_msg
@@ -38,8 +40,11 @@ class BalanceControllerNode(Node):
         self.declare_parameter("control_rate_hz", 200.0)
         self.declare_parameter("settle_before_s", 0.5)
         self.declare_parameter("settle_after_s", 0.5)
+        self.declare_parameter("preset", "")  # config/presets/NAME.yaml: its balance gains over ``gains``
         self.robot = RobotModel.load(self.get_parameter("robot").value)
         self.gains = load_gains(resolve_named("controllers", self.get_parameter("gains").value))
+        if self.get_parameter("preset").value:
+            self.gains = merged(self.gains, load_preset(self.get_parameter("preset").value).balance)
         # one switch per controller: the paper's three (on), the extensions (off); the gains file's
         # ``enabled`` map gives the defaults
         switches = {c: True for c in CONTROLLERS} | {c: False for c in EXTENSIONS}
@@ -73,9 +78,12 @@ class BalanceControllerNode(Node):
         with self.lock:
             self.motion = motion
             self.controller = BalanceController(self.robot, motion, self.gains, self.enabled)
-            self.n_before = int(round(float(self.get_parameter("settle_before_s").value) * self.rate))
-            self.n_total = self.n_before + int(round(motion.duration_s * self.rate)) + \
-                int(round(float(self.get_parameter("settle_after_s").value) * self.rate))
+            # the same entry as the bridge's: a clip that starts (ends) in motion is not held still
+            _, hold_before, hold_after = entry(motion, self.robot)
+            before = float(self.get_parameter("settle_before_s").value) if hold_before else 0.0
+            after = float(self.get_parameter("settle_after_s").value) if hold_after else 0.0
+            self.n_before = int(round(before * self.rate))
+            self.n_total = self.n_before + int(round(motion.duration_s * self.rate)) + int(round(after * self.rate))
             self.pending.clear()
             self.answered.clear()
             self.log = {"zmp_m": [], "zmp_d": [], "margin": [], "q_err": [], "fell": False, "reason": ""}

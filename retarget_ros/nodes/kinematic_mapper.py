@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
@@ -22,6 +23,7 @@ from sensor_msgs.msg import JointState
 from ..errors import RetargetError
 from ..human_skeleton import HumanLandmarks
 from ..kinematic_mapping import KinematicOptions, map_kinematic
+from ..presets import load_preset
 from ..pipeline import estimate_human_zmp
 from ..robot_model import RobotModel
 from ..ros.dynamic_mapping_client import DynamicMappingClient, ServiceTimeout, ServiceUnavailable
@@ -44,7 +46,11 @@ class KinematicMapper(Node):
         self.declare_parameter("service_timeout_s", 120.0)
         self.declare_parameter("human_params", "")
         self.declare_parameter("end_grace_s", 5.0)
+        self.declare_parameter("preset", "")  # config/presets/NAME.yaml: lower-body options for this kind of clip
         self.robot = RobotModel.load(self.get_parameter("robot").value)
+        self.options = KinematicOptions()
+        if self.get_parameter("preset").value:
+            self.options = load_preset(self.get_parameter("preset").value).kinematic_options(self.options)
         self.buffer = MocapFrameBuffer()
         self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
         self.lock = threading.Lock()
@@ -197,7 +203,7 @@ class KinematicMapper(Node):
             human_zmp = self._human_zmp(buffer, zmp_by_stamp, landmarks, motion)
             t1 = time.perf_counter()
             kin = map_kinematic(landmarks, self.robot, human_zmp,
-                                KinematicOptions(rate_hz=float(self.get_parameter("rate_hz").value) or None, clip=clip))
+                                replace(self.options, rate_hz=float(self.get_parameter("rate_hz").value) or None, clip=clip))
         except RetargetError as exc:
             log.error(f"clip '{clip}' cannot be mapped: {exc}")
             self.metrics_pub.publish(metrics_message("kinematic_mapping", clip, {"error": str(exc)}))

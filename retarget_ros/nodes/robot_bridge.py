@@ -20,6 +20,7 @@ from retarget_msgs.msg import RobotMotion as RobotMotionMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..perform import entry
 from ..robot_model import RobotModel
 from ..ros import robot_io
 from ..ros.messages import time_msg
@@ -69,12 +70,14 @@ class RobotBridge(Node):
         motion = robot_io.motion_from_msg_or_log(msg, self.get_logger())
         if motion is None:
             return
+        v0, _, _ = entry(motion, self.robot)  # a clip that starts in motion is entered moving
         with self.lock:
-            self.state = self.sim.reset(motion.q_full(0))
+            self.state = self.sim.reset(motion.q_full(0), v0)
             self.tick = 0
             self.last_q, self.last_v = self.state.q_joints.copy(), None
             self._wall_t0 = time.monotonic()
-        self.get_logger().info(f"reset to the first frame of '{motion.clip}' ({motion.frame_count} frames)")
+        self.get_logger().info(f"reset to the first frame of '{motion.clip}' ({motion.frame_count} frames"
+                               f"{', entered moving' if v0 is not None else ''})")
         self._publish_state()
 
     def _on_command(self, msg: JointState) -> None:

@@ -96,7 +96,7 @@ def run_demo(args) -> int:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    nodes = graph_nodes(None, source=str(source), robot=args.robot,
+    nodes = graph_nodes(None, source=str(source), robot=args.robot, preset=getattr(args, "preset", None),
                         overrides={"mocap_player": {"rate": args.rate, "autostart": False}})
     # Replay convention: the player's /clock drives every node's ROS time (use_sim_time).
     graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=True, log_dir=out / "logs")
