@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_real_clips.py [--robots g1,talos] [--clips default,modern,salsa,walk]
         [--support-motion-cutoff-hz 5] [--support-motion-window-s 0.08]   (support_phases.SupportOptions)
+        [--preset walk] [--control-rates 200,250,333]
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
 (the dynamic mapping's output, issue 6) and its median error to the desired ZMP, the pelvis RMS distance to the
@@ -17,6 +18,8 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import BAGS, ROOT, report  # noqa: E402
@@ -79,17 +82,24 @@ def main() -> int:
     ap.add_argument("--robots", default="g1,talos")
     ap.add_argument("--clips", default="default,modern,salsa,walk")
     ap.add_argument("--preset", help="config/presets/NAME.yaml for every clip (e.g. walk)")
+    ap.add_argument("--control-rates", default="200",
+                    help="comma-separated control rates (Hz); with several, a column gives the fall time at each "
+                         "and its median (a falling performance is chaotic: single runs move by +-0.5 s)")
     add_support_args(ap)
     args = ap.parse_args()
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
+    from retarget_ros.presets import load_preset
 
+    rates = [float(r) for r in args.control_rates.split(",")]
+    gains = load_preset(args.preset).balance if args.preset else None
+    spread = {}
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):
         t0 = time.perf_counter()
         res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True, preset=args.preset,
-                                                          kinematic=kinematic_options(args)))
-        off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=200.0)
+                                                          kinematic=kinematic_options(args), control_rate_hz=rates[0]))
+        off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=rates[0])
         d, n, on = res.dynamic, res.nakaoka, res.performance
         rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
                      n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
@@ -101,14 +111,25 @@ def main() -> int:
             report(f"clip_{clip}_{robot}_{tag}_fall_time", p.fall_time if p.fell else None, "s", note + " (none: no fall)")
             report(f"clip_{clip}_{robot}_{tag}_zmp_inside", 100 * p.zmp_inside_fraction, "%", note)
             report(f"clip_{clip}_{robot}_{tag}_zmp_rms", 1e3 * p.zmp_rms, "mm", note)
+        if len(rates) > 1:
+            falls = [on.fall_time if on.fell else None] + [
+                (lambda p: p.fall_time if p.fell else None)(perform(res.dynamic.motion, robot, gains=gains,
+                                                                      control_rate_hz=r)) for r in rates[1:]]
+            whole = res.dynamic.motion.duration_s
+            median = float(np.median([whole if f is None else f for f in falls]))
+            spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"
+            report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
+                   "(no fall counts as the clip's length)")
         print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s", flush=True)
     print()
+    extra = f" | fall time at {args.control_rates} Hz, controllers on" if spread else ""
     print("| clip | robot | planned ZMP inside | planned median error | pelvis RMS proposed / Nakaoka "
-          "| performed, controllers on | controllers off |")
-    print("|---|---|---|---|---|---|---|")
+          f"| performed, controllers on | controllers off{extra} |")
+    print("|---|---|---|---|---|---|---|" + ("---|" if spread else ""))
     for clip, robot, inside, med, pel, pel_n, on, off in rows:
+        cell = f" | {spread[(clip, robot)]}" if spread else ""
         print(f"| {clip} | {robot} | {100 * inside:.1f} % | {1e3 * med:.1f} mm | {1e3 * pel:.0f} / {1e3 * pel_n:.0f} mm "
-              f"| {on} | {off} |")
+              f"| {on} | {off}{cell} |")
     return 0
 
 
