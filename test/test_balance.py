@@ -451,3 +451,24 @@ def test_entry_enters_a_moving_clip_moving_and_holds_a_clip_that_starts_at_rest(
     v0, hold_before, hold_after = entry(at_rest, robot)
     assert v0 is None and hold_before and hold_after
     assert entry(moving, robot, moving_start="never")[0] is None
+
+
+def test_odometry_pelvis_estimate_sees_a_foot_that_landed_off_its_footprint(g1, sway):
+    """pelvis_source odometry: a foot re-loaded while the other is down is placed from the other
+    foot (encoders + IMU), not at its planned sole position, and then carries the estimate alone;
+    the kinematic estimate follows the (moved) plan instead."""
+    st = SimRobot(g1, 500).reset(sway.q_full(0))
+    true = np.asarray(st.pelvis_position, float)
+    est = {}
+    for src in ("kinematic", "odometry"):
+        ctrl = BalanceController(g1, sway, {"pelvis_source": src}, ALL_ON)
+        des = ctrl.desired(0.0)
+        both = {"left": 200.0, "right": 200.0}
+        e0 = ctrl.estimate_pelvis(st, des, both)
+        ctrl.estimate_pelvis(st, des, {"left": 200.0, "right": 0.0})  # right foot lifted
+        des.foot_position = dict(des.foot_position, right=des.foot_position["right"] + [0.0, 0.05, 0.0])
+        ctrl.estimate_pelvis(st, des, both)  # ... and down again where it was, 50 mm off its new plan
+        est[src] = ctrl.estimate_pelvis(st, des, {"left": 0.0, "right": 200.0})  # left lifted
+        assert np.allclose(e0[:2], true[:2], atol=0.01)
+    assert np.allclose(est["odometry"][:2], true[:2], atol=0.01)
+    assert abs(est["kinematic"][1] - true[1] - 0.05) < 0.01

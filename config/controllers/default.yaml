@@ -60,5 +60,5 @@
         filter_tau: 0.02        # s: raise rate = shortfall / filter_tau
         release_tau: 0.1        # s: decay of the raise outside a planned single support
       ik_iterations: 3          # leg IK iterations per tick (warm-started)
-      pelvis_source: kinematic  # kinematic (encoders + IMU + planned feet) | ground_truth
+      pelvis_source: kinematic  # kinematic (encoders + IMU + planned feet) | odometry (... feet where they landed) | ground_truth
       contact_threshold_N: 5.0

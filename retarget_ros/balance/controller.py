@@ -19,7 +19,18 @@ pass it to ``SimRobot.step``; without it a PD with damping kv lags the clip by a
 Measured pelvis position (for e_q): estimated like a real robot would, from the joint encoders
 and the IMU: pelvis = planned sole position of each loaded foot - R_imu * (sole position in the
 pelvis frame by forward kinematics), averaged with the normal forces as weights (``pelvis_source:
-kinematic``); ``ground_truth`` uses ``measurement.pelvis_position`` instead.
+kinematic``); ``ground_truth`` uses ``measurement.pelvis_position`` instead. ``odometry`` (legged
+odometry) replaces the planned sole xy of a loaded foot by where it actually landed: at its
+touch-down (contact force rising over the threshold) the sole is placed from the other, still
+loaded foot through the encoders and the IMU and then held while loaded, so a drift of the feet
+from their footprints is seen (the planned positions cannot show it); z stays the planned sole
+height (flat floor, no vertical odometry drift); a touch-down with no foot loaded (first tick,
+landing from a flight) from the last estimate moved as planned since (the first tick: the planned
+position). Measured (FunctionalWalk, walk preset, median over 200/250/333 Hz): the estimate follows
+the true pelvis error (G1 within ~15 mm to 1.7 s; the kinematic one had the wrong sign), but the
+controllers do not correct the drift, they fall earlier: G1 2.57 -> 2.35 s, Talos 3.21 -> 2.44 s
+(the pelvis term pulls the pelvis to its planned world position, away from the drifted feet), hence
+opt-in only.
 With every controller disabled the command is the motion's own joint angles (open loop).
 """
 
@@ -161,6 +172,8 @@ class BalanceController:
         self._hulls: dict = {}
         self._down_since = {f: None for f in FEET}
         self._t_first: float | None = None  # feet down at the first tick are not 'landing'
+        self._odo_anchor = {f: None for f in FEET}  # legged odometry: world sole xy of a loaded foot
+        self._odo_last = None  # (last pelvis estimate, planned pelvis then)
 
     # ------------------------------------------------------------------ desired frame
 
@@ -194,25 +207,50 @@ class BalanceController:
         return np.asarray(w[0], float), np.asarray(w[1], float)
 
     def estimate_pelvis(self, meas, des: DesiredFrame, forces: dict) -> np.ndarray:
-        """Pelvis position from the loaded feet (planned sole positions), joints and IMU."""
+        """Pelvis position from the loaded feet (planned sole positions, or with ``pelvis_source:
+        odometry`` where they landed), joints and IMU."""
         if self.pelvis_source == "ground_truth" and getattr(meas, "pelvis_position", None) is not None:
             return np.asarray(meas.pelvis_position, float)
         qi = np.asarray(meas.imu_quat, float)
         R = _R(qi / np.sqrt(qi @ qi))
         qj = np.asarray(meas.q_joints, float)
+        loaded = {f: forces[f] > self.contact_threshold for f in FEET}
+        p_sole = {}
+        for f in FEET:
+            if loaded[f] or self.pelvis_source == "odometry":
+                ch = self.chains[f]
+                ch.fk(qj[self.leg_idx[f]])
+                p_sole[f] = R @ ch.pose("sole")[0]  # world-aligned sole offset from the pelvis
+        foot = {f: des.foot_position[f] for f in FEET}
+        if self.pelvis_source == "odometry":
+            anchor = self._odo_anchor
+            for f in FEET:
+                if not loaded[f]:
+                    anchor[f] = None
+            for f in FEET:
+                o = "right" if f == "left" else "left"
+                if loaded[f] and anchor[f] is None:
+                    if anchor[o] is not None:
+                        anchor[f] = anchor[o] + (p_sole[f] - p_sole[o])[:2]
+                    elif self._odo_last is not None:
+                        # landing after a (brief) flight: from the last estimate moved as planned since
+                        est, pd = self._odo_last
+                        anchor[f] = (est + des.pelvis_position - pd + p_sole[f])[:2]
+                    else:
+                        anchor[f] = des.foot_position[f][:2].copy()
+            foot = {f: np.r_[anchor[f], des.foot_position[f][2]] if anchor[f] is not None else foot[f] for f in FEET}
         acc = np.zeros(3)
         wsum = 0.0
         for f in FEET:
             w = forces[f]
-            if w <= self.contact_threshold:
+            if not loaded[f]:
                 continue
-            ch = self.chains[f]
-            ch.fk(qj[self.leg_idx[f]])
-            p_sole, _ = ch.pose("sole")
-            acc += w * (des.foot_position[f] - R @ p_sole)
+            acc += w * (foot[f] - p_sole[f])
             wsum += w
         if wsum <= 0.0:
             return des.pelvis_position.copy()  # flight: no estimate, no feedback
+        if self.pelvis_source == "odometry":
+            self._odo_last = (acc / wsum, des.pelvis_position.copy())
         return acc / wsum
 
     def zmp_margin(self, frame: int, p) -> float:
