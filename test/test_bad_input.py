@@ -203,8 +203,10 @@ def test_estimator_and_mapper_survive_unknown_markers_and_flight(domain_id):
             for p in f.points:
                 p.z += 0.3
         info.clip_id, info.frame_count = "jump", len(frames)
-        _, got_jump = probe.collect(String, "/pipeline/metrics", LATCHED,
-                                    until=lambda ms: any('"kinematic_mapping", "clip": "jump"' in m.data for m in ms))
+        # its own subscription's list: the first one's callback may not have run yet when this fires
+        jump_results, got_jump = probe.collect(String, "/pipeline/metrics", LATCHED,
+                                               until=lambda ms: any('"kinematic_mapping", "clip": "jump"' in m.data
+                                                                    for m in ms))
         info.event = ClipInfo.EVENT_START
         clip_pub.publish(info)
         for f in frames:
@@ -213,7 +215,7 @@ def test_estimator_and_mapper_survive_unknown_markers_and_flight(domain_id):
         end = ClipInfo(event=ClipInfo.EVENT_END, clip_id="jump", frame_rate_hz=info.frame_rate_hz, frame_count=len(frames))
         clip_pub.publish(end)
         assert got_jump.wait(60), "the mapper said nothing about the jump"
-        text = next(m.data for m in results if '"kinematic_mapping", "clip": "jump"' in m.data)
+        text = next(m.data for m in jump_results if '"kinematic_mapping", "clip": "jump"' in m.data)
         assert "error" in text and "flight" in text.lower(), text
         assert all(graph.alive().values())
     finally:
