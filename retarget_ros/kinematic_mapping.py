@@ -50,7 +50,7 @@ from .lower_body import (
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
-from .support_polygon import matrix_to_quat, sole_corners_3d
+from .support_polygon import lowest_corner_z, matrix_to_quat
 from .upper_body_ik import (
     HumanUpperBody,
     UpperBodyOptions,
@@ -446,7 +446,7 @@ def swing_floor_depth(robot: RobotModel, motion: RobotMotion, ground_z: float = 
     support = np.asarray(motion.support)
     depth = np.zeros((motion.frame_count, 2))
     for k, bit in enumerate((LEFT, RIGHT)):
-        lowest = sole_corners_3d(pos[:, k], rot[:, k], robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
+        lowest = lowest_corner_z(pos[:, k], rot[:, k], robot.foot_length, robot.foot_width)
         swing = (support & bit) == 0
         depth[swing, k] = np.maximum(0.0, ground_z - lowest[swing])
     return depth

@@ -128,7 +128,7 @@ from .chain_batch import (
 from .filters import lowpass, orthonormalize, rate_limited_path
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
-from .support_polygon import sole_corners_3d
+from .support_polygon import lowest_corner_z
 
 # --------------------------------------------------------------------------------------------
 # Leg inverse kinematics
@@ -414,11 +414,6 @@ def _resolve_sinking_swing(chain, out, ep, er, targets, pelvis_R, sinking: dict,
     better = sink_new < sink - 1e-3
     keep = ts[better]
     out[keep], ep[keep], er[keep] = q[better], ep_new[better], er_new[better]
-
-
-def _lowest_sole_z(pos: np.ndarray, R: np.ndarray, robot: RobotModel) -> np.ndarray:
-    """(T,) height of the lowest corner of the sole rectangle at poses (T,3), (T,3,3)."""
-    return sole_corners_3d(pos, R, robot.foot_length, robot.foot_width)[:, :, 2].min(axis=1)
 
 
 def heel_rise(foot_pos: np.ndarray, foot_R: np.ndarray, own_idx: np.ndarray, other_idx: np.ndarray,
@@ -966,13 +961,13 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                 # swing sole clears the floor even where the actor barely lifts it (scraping
                 # swing feet trip the simulated robot); the sole's lowest point (tilted foot) counts
                 bump = 0.5 * (1.0 - np.cos(2.0 * np.pi * tau))
-                lowest = _lowest_sole_z(pos, Rs, robot)
+                lowest = lowest_corner_z(pos, Rs, robot.foot_length, robot.foot_width)
                 pos[:, 2] += bump * np.maximum(o.swing_clearance_m - np.maximum(lowest, 0.0), 0.0)
             if o.swing_corners_above_floor:
                 # not in the paper: the actor's foot pitch near a contact (toe-off, heel strike) put
                 # a sole corner of the robot's flat-soled foot under the floor while its centre
                 # stayed above (FunctionalWalk, G1: 305 of 438 frames more than 5 mm under)
-                pos[:, 2] += np.maximum(o.swing_min_height - _lowest_sole_z(pos, Rs, robot), 0.0)
+                pos[:, 2] += np.maximum(o.swing_min_height - lowest_corner_z(pos, Rs, robot.foot_length, robot.foot_width), 0.0)
             low = pos[:, 2] < o.swing_min_height
             clipped += int(low.sum())
             pos[low, 2] = o.swing_min_height
@@ -1202,6 +1197,8 @@ def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, r
     6.12 -> 5.93 s). Returns (angles, frames lifted)."""
     from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
+    from .support_phases import runs
+
     chain = robot.leg_chain(foot)
     bc = batch_chain(chain)
     pel = np.asarray(res.pelvis_pos, float)
@@ -1212,14 +1209,12 @@ def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, r
     width = 2 * int(np.ceil(2 * sigma)) + 1
     q = np.array(q_smooth, float)
     lifted = np.zeros(len(q), bool)
-    # the lift grows from 0 at a contact over swing_lift_sigma_s: a lift that starts at once at the
-    # first swing frame is a step in the sole height (knee 3-4 x v_max at every lift-off)
-    from .support_phases import runs
-
     # not where the leg IK missed the swing target by far: that nearest pose is the low-pass's to
     # smooth (lifting it sent the IK to another branch: FunctionalWalk's last swing, 14 cm out of
     # reach, knee 2.4 -> -0.1 rad in one frame)
     liftable = swing & (np.asarray(res.leg_position_error[foot], float) < LIFT_MAX_IK_MISS_M)
+    # the lift grows from 0 at a contact over swing_lift_sigma_s: a lift that starts at once at the
+    # first swing frame is a step in the sole height (knee 3-4 x v_max at every lift-off)
     ease = np.zeros(len(q))
     for a, b in runs(liftable):
         k = np.arange(a, b + 1)
@@ -1229,7 +1224,7 @@ def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, r
         p_loc, R_loc = bc.pose(q, "sole")
         p_w = pel + np.einsum("tij,tj->ti", Rp, p_loc)
         R_w = Rp @ R_loc
-        deficit = np.where(liftable, np.maximum(o.swing_min_height - _lowest_sole_z(p_w, R_w, robot), 0.0), 0.0)
+        deficit = np.where(liftable, np.maximum(o.swing_min_height - lowest_corner_z(p_w, R_w, robot.foot_length, robot.foot_width), 0.0), 0.0)
         if deficit.max() < 1e-4:
             break
         bump = gaussian_filter1d(maximum_filter1d(deficit, width, mode="nearest"), sigma, mode="nearest")

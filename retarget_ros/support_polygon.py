@@ -54,6 +54,12 @@ def sole_corners_3d(position: np.ndarray, R: np.ndarray, foot_length: float, foo
     return np.asarray(position, float)[..., None, :] + np.einsum("...ij,kj->...ki", np.asarray(R, float), local)
 
 
+def lowest_corner_z(position: np.ndarray, R: np.ndarray, foot_length: float, foot_width: float) -> np.ndarray:
+    """(...) height of the lowest corner of the sole rectangle(s) at ``position`` (..., 3), ``R``
+    (..., 3, 3)."""
+    return sole_corners_3d(position, R, foot_length, foot_width)[..., 2].min(axis=-1)
+
+
 GROUNDED_TOL_M = 0.005  # a sole corner this much higher than the sole's lowest one is not in contact
 
 
@@ -146,12 +152,12 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
         s = np.clip(np.einsum("ij,ij->i", p[t] - a, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-18), 0.0, 1.0)
         near = a + s[:, None] * e
         q = near[np.argmin(np.linalg.norm(near - p[t], axis=1))]
-        # then towards the centroid, the least way that meets the margin (bisection: the margin
-        # is concave along a line through a convex polygon); at most to the centroid
-        to_c = centroid - q
         if len(hull) < 3:  # a line contact (a sole on its edge): no area to keep a margin in
             p[t] = q
             continue
+        # then towards the centroid, the least way that meets the margin (bisection: the margin
+        # is concave along a line through a convex polygon); at most to the centroid
+        to_c = centroid - q
         if _hull_margin(centroid, hull) <= margin_m:
             p[t] = centroid
             continue
@@ -164,12 +170,9 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
 
 
 def _hull_margin(p: np.ndarray, hull: np.ndarray) -> float:
-    """Signed distance of ``p`` to a counter-clockwise convex polygon (k >= 3) or segment."""
+    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)."""
     a, b = hull, np.roll(hull, -1, axis=0)
     e = b - a
-    if len(hull) < 3:
-        s = np.clip(float((p - a[0]) @ e[0]) / max(float(e[0] @ e[0]), 1e-18), 0.0, 1.0)
-        return -float(np.linalg.norm(p - (a[0] + s * e[0])))
     n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
     return float(np.min(np.einsum("ij,ij->i", n, p[None] - a)))
 
@@ -235,6 +238,7 @@ __all__ = [
     "signed_margin",
     "signed_margins",
     "grounded_corners",
+    "lowest_corner_z",
     "sole_corners_3d",
     "support_polygon",
 ]

@@ -44,7 +44,7 @@ import numpy as np
 from ..config import merged
 from ..footprint import FLIGHT, LEFT, RIGHT
 from ..lower_body import leg_ik
-from ..support_polygon import support_polygon
+from ..support_polygon import lowest_corner_z, support_polygon
 from .foot_impedance import FootImpedance, desired_normal_forces
 from .orientation_pi import (
     OrientationPI,
@@ -53,7 +53,7 @@ from .orientation_pi import (
     rpy_to_matrix,
 )
 from .pelvis_zmp import PelvisZmpController
-from .swing_guard import SwingGuard, lowest_corner_height
+from .swing_guard import SwingGuard
 
 FEET = ("left", "right")
 GRAVITY = 9.81
@@ -206,21 +206,28 @@ class BalanceController:
             return np.asarray(w.force, float), np.asarray(w.torque_sole if hasattr(w, "torque_sole") else w.torque, float)
         return np.asarray(w[0], float), np.asarray(w[1], float)
 
-    def estimate_pelvis(self, meas, des: DesiredFrame, forces: dict) -> np.ndarray:
-        """Pelvis position from the loaded feet (planned sole positions, or with ``pelvis_source:
-        odometry`` where they landed), joints and IMU."""
-        if self.pelvis_source == "ground_truth" and getattr(meas, "pelvis_position", None) is not None:
-            return np.asarray(meas.pelvis_position, float)
+    def measured_soles(self, meas) -> dict:
+        """foot -> (position, rotation) of the sole relative to the pelvis in world-aligned axes,
+        from the IMU orientation and the leg joint encoders (what a real robot measures)."""
         qi = np.asarray(meas.imu_quat, float)
         R = _R(qi / np.sqrt(qi @ qi))
         qj = np.asarray(meas.q_joints, float)
-        loaded = {f: forces[f] > self.contact_threshold for f in FEET}
-        p_sole = {}
+        out = {}
         for f in FEET:
-            if loaded[f] or self.pelvis_source == "odometry":
-                ch = self.chains[f]
-                ch.fk(qj[self.leg_idx[f]])
-                p_sole[f] = R @ ch.pose("sole")[0]  # world-aligned sole offset from the pelvis
+            ch = self.chains[f]
+            ch.fk(qj[self.leg_idx[f]])
+            p, Rs = ch.pose("sole")
+            out[f] = (R @ p, R @ Rs)
+        return out
+
+    def estimate_pelvis(self, meas, des: DesiredFrame, forces: dict, soles: dict | None = None) -> np.ndarray:
+        """Pelvis position from the loaded feet (planned sole positions, or with ``pelvis_source:
+        odometry`` where they landed), joints and IMU (``soles``: measured_soles(meas), if
+        computed already this tick)."""
+        if self.pelvis_source == "ground_truth" and getattr(meas, "pelvis_position", None) is not None:
+            return np.asarray(meas.pelvis_position, float)
+        loaded = {f: forces[f] > self.contact_threshold for f in FEET}
+        p_sole = {f: pose[0] for f, pose in (soles or self.measured_soles(meas)).items()}
         foot = {f: des.foot_position[f] for f in FEET}
         if self.pelvis_source == "odometry":
             anchor = self._odo_anchor
@@ -278,7 +285,7 @@ class BalanceController:
             return -np.inf
         return float(np.min(np.einsum("ij,ij->i", n, np.asarray(p, float)[None, :2] - V)))
 
-    def _swing_guard(self, dt: float, meas, des: DesiredFrame, forces: dict, foot_pos: dict, foot_R: dict) -> dict:
+    def _swing_guard(self, dt: float, soles: dict, des: DesiredFrame, forces: dict, foot_pos: dict, foot_R: dict) -> dict:
         """Swing-sole raise (see :mod:`.swing_guard`): in a planned single support with the stance
         foot loaded, the swing sole's lowest corner measured (IMU + encoders, the stance sole's
         lowest corner on the floor) against the planned one (the commanded target before the guard)."""
@@ -286,17 +293,9 @@ class BalanceController:
         swing = None if stance is None else ("right" if stance == "left" else "left")
         if swing is None or forces[stance] <= self.contact_threshold:
             return self.swing_guard.update(dt, None)
-        qi = np.asarray(meas.imu_quat, float)
-        R = _R(qi / np.sqrt(qi @ qi))
-        qj = np.asarray(meas.q_joints, float)
         L, W = self.robot.foot_length, self.robot.foot_width
-        low = {}
-        for f in (stance, swing):
-            ch = self.chains[f]
-            ch.fk(qj[self.leg_idx[f]])
-            p, Rs = ch.pose("sole")
-            low[f] = lowest_corner_height(R @ p, R @ Rs, L, W)
-        h_plan = lowest_corner_height(foot_pos[swing], foot_R[swing], L, W)
+        low = {f: float(lowest_corner_z(*soles[f], L, W)) for f in (stance, swing)}
+        h_plan = float(lowest_corner_z(foot_pos[swing], foot_R[swing], L, W))
         return self.swing_guard.update(dt, swing, h_plan, low[swing] - low[stance])
 
     def _planned_cop_torque(self, foot: str, des: DesiredFrame, force: float, sole_pos, sole_R) -> np.ndarray:
@@ -331,7 +330,8 @@ class BalanceController:
         dbg = {"t": t, "frame": des.frame, "support": des.support, "zmp_desired": des.zmp.copy(), "zmp_measured": zmp_meas.copy()}
 
         any_on = any(self.enabled.values())
-        pelvis_meas = self.estimate_pelvis(meas, des, forces) if (self.enabled["pelvis_zmp"] or any_on) else des.pelvis_position
+        soles = self.measured_soles(meas) if any_on else None  # once per tick: pelvis estimate, swing guard
+        pelvis_meas = self.estimate_pelvis(meas, des, forces, soles) if any_on else des.pelvis_position
         dbg["pelvis_desired"] = des.pelvis_position.copy()
         dbg["pelvis_measured"] = np.asarray(pelvis_meas, float).copy()
         dbg["pelvis_error"] = des.pelvis_position - pelvis_meas
@@ -396,7 +396,7 @@ class BalanceController:
             dbg["foot_impedance"] = {"offsets": off, "force_desired": fd, "force_measured": dict(forces), "active": active}
 
         if self.enabled["swing_guard"]:
-            raised = self._swing_guard(dt, meas, des, forces, foot_pos, foot_R)
+            raised = self._swing_guard(dt, soles, des, forces, foot_pos, foot_R)
             for f in FEET:
                 foot_pos[f][2] += raised[f]
             dbg["swing_guard"] = dict(self.swing_guard.last)

@@ -22,14 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..support_polygon import sole_corners_3d
-
 FEET = ("left", "right")
-
-
-def lowest_corner_height(p_sole, R_sole, length: float, width: float) -> float:
-    """Height of the lowest corner of the sole rectangle at one pose (position, rotation)."""
-    return float(np.min(sole_corners_3d(p_sole, R_sole, length, width)[:, 2]))
 
 
 class SwingGuard:
