@@ -36,7 +36,8 @@ def test_player_frames_and_services_cross_processes(synthetic_bag, domain_id, pr
 
     nodes = graph_nodes(["mocap_player", "dynamic_mapping_service"], source=str(synthetic_bag),
                         overrides={"mocap_player": {"autostart": False, "rate": 4.0}})
-    frames, _ = probe.collect(MocapFrame, "/mocap/frames", FRAME_QOS)
+    # the frames' own event: the END on /mocap/clip may be delivered before the last frames are
+    frames, all_frames = probe.collect(MocapFrame, "/mocap/frames", FRAME_QOS, until=lambda ms: len(ms) >= 120)
     _, ended = probe.collect(ClipInfo, "/mocap/clip", LATCHED_QOS, until=lambda ms: ms[-1].event == ClipInfo.EVENT_END)
     with Graph(nodes, domain_id=domain_id, echo_logs=False) as graph:
         graph.wait_ready(timeout=30)
@@ -48,6 +49,7 @@ def test_player_frames_and_services_cross_processes(synthetic_bag, domain_id, pr
         # Wait until our subscription is matched before starting the data (an event, not a sleep).
         assert probe.call(Trigger, "/mocap_player/start", Trigger.Request()).success
         assert ended.wait(30), "clip end not announced"
+        all_frames.wait(10)  # the count is asserted below
         # Custom service across processes: a malformed request gets a clear error, and the server keeps serving.
         req = MapDynamic.Request()
         req.motion.rate_hz = 100.0
