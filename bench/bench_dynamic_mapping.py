@@ -16,6 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from retarget_ros.config import real_data_dir
 from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic, sway_motion
 from retarget_ros.robot_model import RobotModel
 
@@ -62,7 +63,7 @@ def main():
         from retarget_ros.importers import load_motion
         from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
 
-        lm = HumanLandmarks.from_motion(load_motion("/work/shared/data/dance/cmu_60_01_salsa.bvh"))
+        lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / "dance" / "cmu_60_01_salsa.bvh"))
         t0 = time.perf_counter()
         zmp = human_zmp(lm)
         t_h = time.perf_counter() - t0

@@ -8,7 +8,6 @@ offline frames/s of model_zmp (landmarks given) and of the whole from_motion + m
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from retarget_ros.config import real_data_dir  # noqa: E402
 from retarget_ros.human_model import (  # noqa: E402
     HumanModelParams, ModelGeometry, ModelKinematics, StreamingZmpEstimator, model_zmp,
 )
@@ -28,7 +28,7 @@ from _bench import report  # noqa: E402
 
 
 def main(argv: list[str]) -> int:
-    data = Path(os.environ.get("RETARGET_DATA_DIR", "/work/shared/data"))
+    data = real_data_dir() or Path("../shared/data")
     path = Path(argv[1]) if len(argv) > 1 else data / "forceplates" / "FunctionalWalk.c3d"
     if not path.is_file():
         print(f"SKIP: {path} not found (set RETARGET_DATA_DIR or pass a file)")

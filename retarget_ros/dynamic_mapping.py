@@ -26,6 +26,27 @@ limbs, leg mass) from the result. On the real clips (G1, first 3 s of the salsa)
 inside the support went 60 % -> 89 %; the G1 sole is only 5 cm wide, so the ~2-7 cm pendulum
 error alone puts the ZMP outside in single support.
 
+Second pass (``second_pass_below`` 0.99, not in the paper; None: off): a mapping that leaves the
+multibody ZMP outside the support in more than 1 % of the frames is run again with a strong
+feedback: per-frame corrections up to ``second_pass_feedback_max_m`` (0.5 m, the first pass caps
+them at 2 cm), from an earlier point of the resolution (``second_pass_start_m``), twice the
+iterations, and stopped, its last correction undone, when more frames end outside the support
+(``feedback_accept='inside'``); the better of the two runs (frames inside, then ZMP RMS) is kept.
+Why: a knee reversal at a lift-off (FunctionalWalk) is a one-frame spike of the limbs' angular
+momentum, metres of multibody-ZMP error in that frame. A CoM that kinks there (a linear-momentum
+impulse) cancels it, which needs a ZMP correction of that size in that one frame, far above the
+2 cm cap. Measured (bench_real_clips; the demo clips are above 99 % and unchanged): planned ZMP
+inside, first pass -> kept:
+G1 walk 91.0 -> 98.1 % (median error 0.9 mm), salsa 55.0 -> 61.1 %;
+Talos walk 97.8 -> 99.7 % (RMS 157 -> 14 mm in the library test), salsa 67.5 -> 85.6 %.
+The modern dance keeps its first pass (the strong one: G1 86-90 %, Talos 92-93 %; it asks the
+CoM for shifts the legs cannot follow, unreached frames 21 -> 42).
+MuJoCo fall times move within their noise (G1 walk 0.68 -> 0.72 s, salsa 1.98 -> 1.89 s). With
+the walk preset the walk falls earlier (median over 200/250/333 Hz G1 2.57 -> 2.04 s, Talos
+3.21 -> 2.72 s): the preset turns the second pass off.
+Measured and dropped: a correction only toward the support polygon (not the desired ZMP; median
+error 39-73 mm on the walk), no correction within 0.2-0.4 s of unreached frames (worse).
+
 Optional final smoothing (off by default, measured no better): ``smooth_pelvis_hz`` (low-pass of
 the whole pelvis correction: wrong in general, the pelvis must cancel fast limb CoM motion;
 breaks the arm-swing case), ``smooth_swing_hz`` (low-pass of the swing legs' angles; the
@@ -133,7 +154,7 @@ from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
-from .support_polygon import fraction_inside, pull_inside, signed_margins
+from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
 MIN_FRAMES = 10
@@ -158,6 +179,14 @@ class DynamicOptions:
     feedback_start_m: float = 2e-3  # feed back only once 95 % of the frames step the pelvis by less than this (m)
     feedback_tol_m: float = 5e-4  # with feedback: also converged only when the mean ZMP correction is below this
     feedback_max_m: float = 0.02  # per-frame cap on one ZMP correction
+    # a mapping that leaves the multibody ZMP outside the support in more than 1 - this of the
+    # frames is run again with a strong feedback (per-frame corrections up to the cap below, from
+    # an earlier point of the resolution, stopped by the frames outside, twice the iterations); the
+    # better of the two is kept (None: off; see the module doc)
+    second_pass_below: float | None = 0.99
+    second_pass_feedback_max_m: float = 0.5
+    second_pass_start_m: float = 0.01
+    feedback_accept: str = "rms"  # 'rms': stop when the capped error RMS rises | 'inside': when more frames end outside the support (the last correction undone)
     damping: float = 1e-8  # Tikhonov term (squared) on the 6x6 leg solves
     max_step_m: float = 0.05  # per-frame cap on one Newton step of the pelvis
     max_joint_step_rad: float = 0.3  # per-frame cap on one Newton step of any leg joint (scales the whole step)
@@ -800,6 +829,29 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
     there (module doc)."""
     opt = options or DynamicOptions()
+    res = _map_with_reach_relief(motion, robot, opt)
+    if (opt.second_pass_below is not None and res.status != "diverged"
+            and res.zmp_in_support_fraction < opt.second_pass_below):
+        strong = replace(opt, feedback_max_m=opt.second_pass_feedback_max_m, feedback_start_m=opt.second_pass_start_m,
+                         feedback_accept="inside", max_iterations=2 * opt.max_iterations, second_pass_below=None)
+        trial = _map_with_reach_relief(motion, robot, strong)
+        better = (trial.status != "diverged"
+                  and (trial.zmp_in_support_fraction, -trial.zmp_rms_error_m) > (res.zmp_in_support_fraction, -res.zmp_rms_error_m))
+        note = (f"second pass (ZMP feedback up to {1e3 * opt.second_pass_feedback_max_m:.0f} mm per correction): "
+                f"multibody ZMP inside {100 * trial.zmp_in_support_fraction:.1f} % against "
+                f"{100 * res.zmp_in_support_fraction:.1f} %: {'kept' if better else 'not kept'}")
+        if better:
+            trial.messages[:0] = res.messages
+            trial.timings_s = {k: trial.timings_s.get(k, 0.0) + res.timings_s.get(k, 0.0) for k in trial.timings_s}
+            res = trial
+        else:
+            res.timings_s = {k: res.timings_s.get(k, 0.0) + trial.timings_s.get(k, 0.0) for k in res.timings_s}
+        res.messages.append(note)
+    return res
+
+
+def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions) -> DynamicResult:
+    """The mapping and its reach relief rounds (map_dynamic)."""
     res = _map_dynamic_once(motion, robot, opt)
     lowered = np.zeros(motion.frame_count)
     # a lowered pelvis moves the soles of the input's leg angles: from here the soles are targets
@@ -938,6 +990,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     best = (np.inf, q.copy())
     fb_active = opt.zmp_feedback
     fb_rms_prev = np.inf
+    fb_kept = None  # (frames outside, q, p_in) at the last accepted feedback (feedback_accept 'inside')
     p_in_prev = p_in.copy()
     unreached: list[int] = []
     for it in range(1, max(1, opt.max_iterations) + 1):
@@ -1006,6 +1059,23 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 ne = np.linalg.norm(e, axis=1, keepdims=True)
                 e = e * np.minimum(1.0, opt.feedback_max_m / np.maximum(ne, 1e-300))
                 rms = float(np.sqrt(np.mean(np.sum(e[ok] ** 2, axis=1)))) if ok.any() else 0.0
+                if opt.feedback_accept == "inside":
+                    # judged where the resolution has settled, by what the mapping is for: the
+                    # multibody ZMP frames outside the support
+                    margin = signed_margin(p_mb, motion.left_foot_position, motion.left_foot_quat,
+                                           motion.right_foot_position, motion.right_foot_quat, motion.support,
+                                           robot.foot_length, robot.foot_width)
+                    n_out = int(np.sum(np.isfinite(margin) & (margin < 0.0)))
+                    if fb_kept is not None and n_out > fb_kept[0]:
+                        q[:] = fb_kept[1]
+                        p_in = fb_kept[2]
+                        fb_active = False
+                        fb_change = 0.0
+                        messages.append(f"ZMP feedback stopped at iteration {it}: {n_out} frames outside the support, "
+                                        f"{fb_kept[0]} before its last correction (kept)")
+                        continue
+                    fb_kept = (n_out, q.copy(), p_in.copy())
+                    rms = 0.0
                 if rms > fb_rms_prev:  # the correction made it worse: undo the last one and stop
                     p_in = p_in_prev
                     fb_active = False

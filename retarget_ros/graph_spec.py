@@ -18,7 +18,7 @@ NODE_MODULES = {
 }
 FRAME_CONSUMERS = ("human_zmp_estimator", "kinematic_mapper")
 ROBOT_NODES = {"kinematic_mapper", "dynamic_mapping_service", "robot_bridge", "balance_controller"}
-PRESET_NODES = ("kinematic_mapper", "balance_controller")  # a clip preset's lower-body options, balance gains
+PRESET_NODES = ("kinematic_mapper", "dynamic_mapping_service", "balance_controller")  # a clip preset's lower-body options, dynamic options, balance gains
 
 
 def graph_nodes(names: list[str] | None = None, source: str | None = None, robot: str = "g1",

@@ -32,7 +32,7 @@ class PipelineOptions:
     end_s: float | None = None
     kinematic: object | None = None  # KinematicOptions (its rate_hz/clip are set from here); None: defaults
     dynamic: object | None = None  # DynamicOptions (its zmp_method is set from here); None: defaults
-    preset: str | None = None  # config/presets/NAME.yaml (e.g. 'walk'): lower-body options over ``kinematic``, balance gains
+    preset: str | None = None  # config/presets/NAME.yaml (e.g. 'walk'): lower-body options over ``kinematic``, dynamic options over ``dynamic``, balance gains
 
 
 @dataclass
@@ -120,6 +120,8 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
 
     t = time.perf_counter()
     dyn_opt = o.dynamic or DynamicOptions()
+    if preset is not None:
+        dyn_opt = preset.dynamic_options(dyn_opt)
     dyn = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method=o.zmp_method))
     timings["dynamic_mapping"] = time.perf_counter() - t
     say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")

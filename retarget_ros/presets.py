@@ -1,7 +1,8 @@
 """Per-clip presets (config/presets/NAME.yaml): kinematic options and balance gains that suit one
 kind of clip but cost others (the walk preset: gait clips), selected per clip instead of changing
-the global defaults. A preset holds ``lower_body`` (LowerBodyOptions fields) and ``balance``
-(merged over config/controllers/default.yaml) under ``/**: ros__parameters``."""
+the global defaults. A preset holds ``lower_body`` (LowerBodyOptions fields), ``dynamic``
+(DynamicOptions fields) and ``balance`` (merged over config/controllers/default.yaml) under
+``/**: ros__parameters``."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ class Preset:
     name: str
     lower_body: dict = field(default_factory=dict)
     balance: dict = field(default_factory=dict)
+    dynamic: dict = field(default_factory=dict)
 
     def kinematic_options(self, base=None):
         """``base`` KinematicOptions (None: defaults) with this preset's lower-body options."""
@@ -24,15 +26,27 @@ class Preset:
         k = base or KinematicOptions()
         return replace(k, lower=replace(k.lower, **self.lower_body)) if self.lower_body else k
 
+    def dynamic_options(self, base=None):
+        """``base`` DynamicOptions (None: defaults) with this preset's dynamic-mapping options."""
+        from .dynamic_mapping import DynamicOptions
+
+        d = base or DynamicOptions()
+        return replace(d, **self.dynamic) if self.dynamic else d
+
+
+def _section(path, params: dict, name: str, options_type) -> dict:
+    section = dict(params.get(name, {}) or {})
+    unknown = sorted(set(section) - {f.name for f in fields(options_type)})
+    if unknown:
+        raise ConfigError(f"{path}: unknown {name} options {', '.join(unknown)}")
+    return section
+
 
 def load_preset(name_or_path: str) -> Preset:
+    from .dynamic_mapping import DynamicOptions
     from .lower_body import LowerBodyOptions
 
     path = resolve_named("presets", name_or_path)
     params = load_ros_params(path)
-    known = {f.name for f in fields(LowerBodyOptions)}
-    lower = dict(params.get("lower_body", {}) or {})
-    unknown = sorted(set(lower) - known)
-    if unknown:
-        raise ConfigError(f"{path}: unknown lower_body options {', '.join(unknown)}")
-    return Preset(path.stem, lower, dict(params.get("balance", {}) or {}))
+    return Preset(path.stem, _section(path, params, "lower_body", LowerBodyOptions),
+                  dict(params.get("balance", {}) or {}), _section(path, params, "dynamic", DynamicOptions))

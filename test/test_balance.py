@@ -394,8 +394,21 @@ def test_walk_preset_loads_and_applies():
     assert p.balance["enabled"]["swing_guard"] is True
     assert p.balance["pelvis_zmp"]["zmp_ramp_s"] > 0 and p.balance["foot_impedance"]["rotational"] is True
     assert default_gains()["pelvis_zmp"]["zmp_ramp_s"] == 0.0  # off outside the preset
+    assert p.dynamic_options().second_pass_below is None
+    from retarget_ros.dynamic_mapping import DynamicOptions
+    assert DynamicOptions().second_pass_below is not None  # on outside the preset
     with pytest.raises(ConfigError):
         load_preset("no_such_preset")
+
+
+def test_a_preset_with_an_unknown_option_is_refused(tmp_path):
+    from retarget_ros.errors import ConfigError
+    from retarget_ros.presets import load_preset
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    dynamic:\n      second_pass_belo: 0.5\n")
+    with pytest.raises(ConfigError, match="unknown dynamic options second_pass_belo"):
+        load_preset(str(bad))
 
 
 def test_stance_ankle_compliance_yields_only_to_the_torque_error_against_the_planned_cop():

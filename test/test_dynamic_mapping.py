@@ -14,6 +14,7 @@ from retarget_ros.dynamic_mapping import (
     sway_motion,
     validate_motion,
 )
+from retarget_ros.config import real_data_dir
 from retarget_ros.errors import InputError
 from retarget_ros.footprint import DOUBLE, FLIGHT, LEFT, RIGHT
 from retarget_ros.multibody_zmp import finite_difference_velocities, multibody_zmp
@@ -294,7 +295,7 @@ def test_riding_sole_follows_the_ramp_after_lift_off(g1):
 
 def test_non_convergence_is_a_status(g1):
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
-    res = map_dynamic(motion, g1, DynamicOptions(max_iterations=1))
+    res = map_dynamic(motion, g1, DynamicOptions(max_iterations=1, second_pass_below=None))  # one pass of one iteration
     assert not res.converged and res.status == "max_iterations" and res.iterations == 1
     assert res.motion.com is not None
 
@@ -387,7 +388,7 @@ def test_validation_errors(g1):
 
 # ---------------------------------------------------------------- real data (printed figures)
 
-DATA = __import__("pathlib").Path("/work/shared/data")
+DATA = real_data_dir()
 _REAL_CACHE: dict = {}
 
 
@@ -408,6 +409,9 @@ def _human_zmp_from_model(mocap, landmarks):
 
 
 def _real_clip(clip: str):
+    if DATA is None:
+        print("SKIP: real mocap data not found (set RETARGET_DATA_DIR or provide ../shared/data)")
+        pytest.skip("real mocap data not found")
     if clip in _REAL_CACHE:
         return _REAL_CACHE[clip]
     from retarget_ros.human_skeleton import HumanLandmarks
@@ -495,3 +499,26 @@ def test_real_clip_end_to_end_g1(data_dir):
     off = perform(dyn.motion, "g1", enabled={"pelvis_zmp": False, "orientation": False, "foot_impedance": False},
                   control_rate_hz=200.0)
     assert perf.pelvis_rp_rms < 0.8 * off.pelvis_rp_rms
+
+
+def test_second_pass_plans_the_walk_inside_and_is_kept_only_when_better():
+    """FunctionalWalk on Talos: the first pass leaves the lift-off knee-reversal frames outside the
+    support; the strong-feedback second pass cancels them and is kept (>= 99 % inside); it runs only
+    below ``second_pass_below`` and never leaves the result worse than the first pass."""
+    from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
+
+    lm, zmp, _ = _real_clip("walk")
+    robot = RobotModel.load("talos")
+    kin = map_kinematic(lm, robot, zmp, KinematicOptions(clip="walk", rate_hz=100.0))
+    first = map_dynamic(kin.motion, robot, DynamicOptions(second_pass_below=None))
+    assert not any("second pass" in m for m in first.messages)
+    assert first.zmp_in_support_fraction < 0.99
+    res = map_dynamic(kin.motion, robot, DynamicOptions())
+    note = [m for m in res.messages if m.startswith("second pass")]
+    assert len(note) == 1 and note[0].endswith(": kept"), res.messages
+    assert res.zmp_in_support_fraction >= 0.99 > first.zmp_in_support_fraction
+    assert res.zmp_median_error_m < 0.005  # still the desired ZMP, not just any point inside
+    # a threshold the first pass meets: no second pass
+    quiet = map_dynamic(kin.motion, robot, DynamicOptions(second_pass_below=first.zmp_in_support_fraction))
+    assert not any("second pass" in m for m in quiet.messages)
+    assert quiet.zmp_in_support_fraction == first.zmp_in_support_fraction

@@ -162,10 +162,10 @@ def test_sigterm_stops_graph_cleanly(synthetic_bag, domain_id, ros_env):
 
 
 def test_a_clip_preset_reaches_the_nodes_it_configures():
-    """graph_nodes(preset=...) passes the preset to the kinematic mapper (lower-body options) and
-    the balance controller (gains), and to no other node."""
+    """graph_nodes(preset=...) passes the preset to the kinematic mapper (lower-body options), the
+    dynamic-mapping service (dynamic options) and the balance controller (gains), and to no other node."""
+    configured = ("kinematic_mapper", "dynamic_mapping_service", "balance_controller")
     with_preset = {s.name: s.params for s in graph_nodes(None, source="x.mcap", preset="walk")}
-    assert with_preset["kinematic_mapper"]["preset"] == "walk"
-    assert with_preset["balance_controller"]["preset"] == "walk"
-    assert all("preset" not in p for n, p in with_preset.items() if n not in ("kinematic_mapper", "balance_controller"))
+    assert all(with_preset[n]["preset"] == "walk" for n in configured)
+    assert all("preset" not in p for n, p in with_preset.items() if n not in configured)
     assert all("preset" not in s.params for s in graph_nodes(None, source="x.mcap"))

@@ -1,17 +1,17 @@
 """Landmarks, the simplified human model (paper Sec. II), its ZMP and the Eq. 1 fit.
 
-Real files from RETARGET_DATA_DIR (default /work/shared/data); those tests skip with a printed
+Real files from RETARGET_DATA_DIR (default ../shared/data beside the checkout); those tests skip with a printed
 reason when the data is absent. RMS figures are printed (run with -s to see them).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from retarget_ros.config import real_data_dir
 from retarget_ros.errors import InputError
 from retarget_ros.human_model import (
     PARAM_NAMES, REQUIRED_LANDMARKS, REQUIRED_ROTATIONS, SEGMENTS, HumanModelParams, ModelGeometry, ModelKinematics,
@@ -25,7 +25,7 @@ G = 9.81
 
 
 def _data_dir() -> Path:
-    return Path(os.environ.get("RETARGET_DATA_DIR", "/work/shared/data"))
+    return real_data_dir() or Path("../shared/data")  # the latter only names what was looked for
 
 
 def _need(rel: str) -> Path:

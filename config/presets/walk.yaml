@@ -33,6 +33,12 @@
       heel_rise_s: 0.15
       swing_lift_sunk_soles: true
       swing_clearance_m: 0.08
+    dynamic:              # retarget_ros.dynamic_mapping.DynamicOptions fields
+      # the strong-feedback second pass plans FunctionalWalk better (multibody ZMP inside G1 89.3 ->
+      # 95.1 %, Talos 97.8 -> 99.7 %, with this preset) but the walk performs worse with it: median fall
+      # time over 200/250/333 Hz G1 2.57 -> 2.04 s, Talos 3.21 -> 2.72 s (its CoM kinks that cancel the
+      # planned knee-reversal spikes are not what a PD-tracked knee does)
+      second_pass_below: null
     balance:              # merged over config/controllers/default.yaml
       enabled:
         swing_guard: true

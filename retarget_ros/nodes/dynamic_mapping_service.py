@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import time
 import traceback
+from dataclasses import replace
 
 from rclpy.node import Node
 from retarget_msgs.srv import MapDynamic
 
 from ..dynamic_mapping import DynamicOptions, map_dynamic, validate_motion
 from ..errors import RetargetError
+from ..presets import load_preset
 from ..robot_model import RobotModel
 from ..ros.messages import robot_motion_from_msg, robot_motion_msg
 from ..ros.node_runner import run_node
@@ -26,13 +28,17 @@ class DynamicMappingService(Node):
         self.declare_parameter("padding_s", 3.0)
         self.declare_parameter("epsilon_m", 1e-4)
         self.declare_parameter("max_iterations", 20)
+        self.declare_parameter("preset", "")  # config/presets/NAME.yaml: its dynamic options under this server's
+        preset = self.get_parameter("preset").value
+        self.base_options = load_preset(preset).dynamic_options() if preset else DynamicOptions()
         self.robot = RobotModel.load(self.get_parameter("robot").value)
         self.create_service(MapDynamic, SERVICE, self._serve)
         self.get_logger().info(f"serving {SERVICE} for robot '{self.robot.name}'")
 
     def _options(self, req) -> DynamicOptions:
         p = lambda name: self.get_parameter(name).value  # noqa: E731
-        return DynamicOptions(
+        return replace(
+            self.base_options,
             zmp_method=req.zmp_method or "projection",
             padding_s=req.padding_s if req.padding_s > 0 else float(p("padding_s")),
             epsilon_m=req.epsilon_m if req.epsilon_m > 0 else float(p("epsilon_m")),
