@@ -29,18 +29,22 @@ error alone puts the ZMP outside in single support.
 Second pass (``second_pass_below`` 0.99, not in the paper; None: off): a mapping that leaves the
 multibody ZMP outside the support in more than 1 % of the frames is run again with a strong
 feedback: per-frame corrections up to ``second_pass_feedback_max_m`` (0.5 m, the first pass caps
-them at 2 cm), from an earlier point of the resolution (``second_pass_start_m``), twice the
-iterations, and stopped, its last correction undone, when more frames end outside the support
-(``feedback_accept='inside'``); the better of the two runs (frames inside, then ZMP RMS) is kept.
+them at 2 cm), from an earlier point of the resolution (``second_pass_start_m``), stopped, its
+last correction undone, when more frames end outside the support (``feedback_accept='inside'``),
+without reach relief rounds and without the smoothing around unreached frames; the better of the
+two runs (frames inside, then ZMP RMS) is kept.
 Why: a knee reversal at a lift-off (FunctionalWalk) is a one-frame spike of the limbs' angular
 momentum, metres of multibody-ZMP error in that frame. A CoM that kinks there (a linear-momentum
 impulse) cancels it, which needs a ZMP correction of that size in that one frame, far above the
 2 cm cap. Measured (bench_real_clips; the demo clips are above 99 % and unchanged): planned ZMP
 inside, first pass -> kept:
-G1 walk 91.0 -> 98.1 % (median error 0.9 mm), salsa 55.0 -> 61.1 %;
-Talos walk 97.8 -> 99.7 % (RMS 157 -> 14 mm in the library test), salsa 67.5 -> 85.6 %.
-The modern dance keeps its first pass (the strong one: G1 86-90 %, Talos 92-93 %; it asks the
-CoM for shifts the legs cannot follow, unreached frames 21 -> 42).
+G1 walk 91.0 -> 98.1 % (median error 0.9 mm), salsa 55.0 -> 65.9 %, modern 91.5 -> 92.7 %;
+Talos walk 97.8 -> 99.7 % (RMS 157 -> 14 mm in the library test), salsa 67.5 -> 87.9 %, modern
+94.2 -> 94.6 %. A correction the loop could not judge (the resolution did not settle again
+before the last iteration) is judged after it and undone if worse (G1 modern: 89.5 % otherwise).
+Variants: from the first pass's output (warm) G1 walk not kept (its first pass never settles,
+so few corrections come); with the relief rounds, the smoothing or 40 iterations: salsa
+56-61 %, the rest the same. Cost: the dynamic stage of a clip below 99 % takes about twice as long.
 MuJoCo fall times move within their noise (G1 walk 0.68 -> 0.72 s, salsa 1.98 -> 1.89 s). With
 the walk preset the walk falls earlier (median over 200/250/333 Hz G1 2.57 -> 2.04 s, Talos
 3.21 -> 2.72 s): the preset turns the second pass off.
@@ -181,8 +185,8 @@ class DynamicOptions:
     feedback_max_m: float = 0.02  # per-frame cap on one ZMP correction
     # a mapping that leaves the multibody ZMP outside the support in more than 1 - this of the
     # frames is run again with a strong feedback (per-frame corrections up to the cap below, from
-    # an earlier point of the resolution, stopped by the frames outside, twice the iterations); the
-    # better of the two is kept (None: off; see the module doc)
+    # an earlier point of the resolution, stopped by the frames outside); the better of the two is
+    # kept (None: off; see the module doc)
     second_pass_below: float | None = 0.99
     second_pass_feedback_max_m: float = 0.5
     second_pass_start_m: float = 0.01
@@ -832,9 +836,11 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     res = _map_with_reach_relief(motion, robot, opt)
     if (opt.second_pass_below is not None and res.status != "diverged"
             and res.zmp_in_support_fraction < opt.second_pass_below):
+        # from scratch (the first pass may not have settled), no reach relief rounds and no smoothing
+        # around unreached frames: measured no better with either, and the pass costs what the first did
         strong = replace(opt, feedback_max_m=opt.second_pass_feedback_max_m, feedback_start_m=opt.second_pass_start_m,
-                         feedback_accept="inside", max_iterations=2 * opt.max_iterations, second_pass_below=None)
-        trial = _map_with_reach_relief(motion, robot, strong)
+                         feedback_accept="inside", second_pass_below=None, smooth_constrained_s=0.0)
+        trial = _map_dynamic_once(motion, robot, strong)
         better = (trial.status != "diverged"
                   and (trial.zmp_in_support_fraction, -trial.zmp_rms_error_m) > (res.zmp_in_support_fraction, -res.zmp_rms_error_m))
         note = (f"second pass (ZMP feedback up to {1e3 * opt.second_pass_feedback_max_m:.0f} mm per correction): "
@@ -902,6 +908,15 @@ def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions) -> D
     res.pelvis_lowered_frames = int(np.sum(lowered > 1e-3))
     res.pelvis_lowered_max_m = float(lowered.max()) if lowered.size else 0.0
     return res
+
+
+def _frames_outside(kin: _Kinematics, zmp_xy: np.ndarray, support, robot) -> int:
+    """Frames whose multibody ZMP lies outside the support polygon of the soles ``kin`` holds (its
+    last evaluation with the feet), as the output's margins are measured."""
+    quats = [Rotation.from_matrix(kin.foot_R[k]).as_quat() for k in range(2)]
+    margin = signed_margin(zmp_xy, kin.foot_pos[0], quats[0], kin.foot_pos[1], quats[1], support,
+                           robot.foot_length, robot.foot_width)
+    return int(np.sum(np.isfinite(margin) & (margin < 0.0)))
 
 
 def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
@@ -1048,7 +1063,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             # (per-frame step-capped, non-smooth) motion amplifies its accelerations
             if step_max < opt.feedback_start_m:
                 t0 = time.perf_counter()
-                c_, dl, dk = kin.centroidal(q, rate)
+                c_, dl, dk = kin.centroidal(q, rate, feet=opt.feedback_accept == "inside")
                 p_mb = zmp_from_wrench(c_, dl, dk, kin.mass, opt.gravity, opt.ground_z)
                 timings["multibody_zmp"] += time.perf_counter() - t0
                 # frames where the pendulum CoM is met (not limited by reach): there the remaining
@@ -1062,19 +1077,15 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 if opt.feedback_accept == "inside":
                     # judged where the resolution has settled, by what the mapping is for: the
                     # multibody ZMP frames outside the support
-                    margin = signed_margin(p_mb, motion.left_foot_position, motion.left_foot_quat,
-                                           motion.right_foot_position, motion.right_foot_quat, motion.support,
-                                           robot.foot_length, robot.foot_width)
-                    n_out = int(np.sum(np.isfinite(margin) & (margin < 0.0)))
+                    n_out = _frames_outside(kin, p_mb, motion.support, robot)
                     if fb_kept is not None and n_out > fb_kept[0]:
-                        q[:] = fb_kept[1]
-                        p_in = fb_kept[2]
+                        q[:], p_in, com_des = fb_kept[1], fb_kept[2], fb_kept[3]
                         fb_active = False
                         fb_change = 0.0
                         messages.append(f"ZMP feedback stopped at iteration {it}: {n_out} frames outside the support, "
                                         f"{fb_kept[0]} before its last correction (kept)")
                         continue
-                    fb_kept = (n_out, q.copy(), p_in.copy())
+                    fb_kept = (n_out, q.copy(), p_in.copy(), com_des.copy())
                     rms = 0.0
                 if rms > fb_rms_prev:  # the correction made it worse: undo the last one and stop
                     p_in = p_in_prev
@@ -1098,6 +1109,15 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             messages.append(f"pelvis change grew to {change:.3g} m/frame; returned the iteration with {best[0]:.3g}")
             break
 
+    if fb_active and fb_kept is not None and status != "diverged":
+        # the last correction was not judged in the loop (the resolution did not settle again)
+        c_, dl, dk = kin.centroidal(q, rate, feet=True)
+        n_out = _frames_outside(kin, zmp_from_wrench(c_, dl, dk, kin.mass, opt.gravity, opt.ground_z), motion.support, robot)
+        if n_out > fb_kept[0]:
+            q[:], p_in, com_des = fb_kept[1], fb_kept[2], fb_kept[3]
+            kin.evaluate(q)
+            messages.append(f"ZMP feedback: {n_out} frames outside the support after the last correction, "
+                            f"{fb_kept[0]} before it: undone")
     if status == "converged" and reach_limited:
         status = "converged_reach_limited"
         messages.append(f"the legs cannot reach the pendulum CoM in {reach_limited} frames with the pelvis height of the "
