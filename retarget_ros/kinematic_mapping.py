@@ -24,8 +24,9 @@ ankle height above that foot's floor level in stance (same "hip to sole" meaning
 ``RobotModel.leg_length``). Actor hip distance: median |hip_l - hip_r|.
 
 The report counts, never hides: joint position-limit violations (frame x joint entries), velocity
-violations (finite differences vs ``v_max``; the legs are not velocity-bounded, the arms, torso
-and head are), unreachable leg-IK frames (either leg off its target by > 1 mm / 0.01 rad, swing
+violations (finite differences vs ``v_max``; the legs are velocity-bounded only with
+``LowerBodyOptions.leg_velocity_fraction``, the arms, torso and head are), frames whose legs were so
+slowed, unreachable leg-IK frames (either leg off its target by > 1 mm / 0.01 rad, swing
 feet included), frames where the pelvis was lowered or moved for reach, spline clips, foot-yaw
 clamps, gliding-support frames, stance-foot slide and height above the floor (from whole-body FK),
 and the hand (wrist) position error vs the scaled actor target.
@@ -111,6 +112,7 @@ class KinematicReport:
     swing_yaw_limited_frames: int = 0  # swing frames whose heading relative to the pelvis was slowed to the hip yaw rate
     refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (swing too short to turn)
     yaw_rate_infeasible_frames: int = 0  # no heading within the yaw rate and the planted feet's yaw ranges
+    velocity_limited_frames: int = 0  # frames whose leg joints were held to their velocity limits (the pelvis and swing feet lag the plan)
     not_followed_frames: int = 0  # frames with any of: leg IK off target, heading or swing yaw slowed, a joint over its velocity limit
     hand_error_mean_mm: float = 0.0
     hand_error_p95_mm: float = 0.0
@@ -367,6 +369,9 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
         rep.swing_yaw_limited_frames = int(swing_limited.sum())
         rep.yaw_rate_infeasible_frames = int(low.yaw_rate_infeasible.sum())
         not_followed |= low.heading_limited | swing_limited | low.yaw_rate_infeasible
+    if low.velocity_limited is not None:
+        rep.velocity_limited_frames = int(low.velocity_limited.sum())
+        not_followed |= low.velocity_limited
     rep.refoot_yaw_limited_footprints = low.refoot_yaw_limited_footprints
     rep.not_followed_frames = int(not_followed.sum())
     rep.pelvis_lowered_frames = low.pelvis_lowered_frames

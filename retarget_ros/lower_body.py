@@ -100,6 +100,20 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   0.8 -> 40 mm (the pelvis fix then moves nothing); hence off until that is understood.
   ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
   every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
+* ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
+  fraction of their velocity limits frame after frame, the pelvis re-solved with both legs so the
+  stance soles stay (it lags the plan and catches up), a swing that lands late moves its
+  footprint to where it lands (:func:`limit_leg_velocities`); the slowed frames are reported
+  (``velocity_limited``, the kinematic report's ``velocity_limited_frames`` and not followed).
+  Measured at 100 Hz: velocity violations G1 modern / salsa / walk 10 / 10 / 0 -> 0 / 0 / 0 with
+  stance slide / floor unchanged (0.4 / 0.3, 1.5 / 3.4, 0.1 / 0.1 mm), Talos 149 / 494 / 5 ->
+  0 / 0 / 0 but its stance slide 0.9 / 10.1 / 0.1 -> 41 / 40 / 0.1 mm, floor 0.2 / 9.8 / 0.1 ->
+  19 / 10 / 0.1 mm (the pirouette's and the salsa's double supports: both soles planted, both
+  legs at their speeds, no pelvis pose left that keeps both; a forward pass cannot slow the
+  legs ahead of them), and planned multibody ZMP inside G1 modern 91.5 -> 82.3 % (9 slowed
+  frames: the pelvis offset starts within a frame), Talos modern 94.2 -> 90.3 %, salsa 67.5 ->
+  54.6 % (others within 0.3 %); hence off. It runs ~25 s more over the six runs (the exact box
+  solve, _box_ls_exact).
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix),
   ``heel_rise_s`` (the trailing sole pivots on its toe edge before a lift-off, :func:`heel_rise`).
@@ -147,6 +161,10 @@ def branch_jump(rate_hz: float | None) -> float:
     """BRANCH_JUMP for a frame rate: a joint moves further between frames at lower rates (at
     30 Hz the dance's legs move 0.1 rad per frame without changing IK branch)."""
     return BRANCH_JUMP * max(1.0, 100.0 / rate_hz) if rate_hz else BRANCH_JUMP
+# per m and per rad: the pull of a slowed pelvis back to the plan (limit_leg_velocities); weak, so
+# a lag of 1 rad weighs as much as 2 mm of stance-sole error (0.05, the pelvis fix's, let the
+# Talos pirouette's stance soles slide 50 mm for a pelvis 1 rad behind)
+SLOWED_PELVIS_WEIGHT = 0.002
 HEADING_FOLLOWED_RAD = 0.02  # a pelvis heading this close to the actor's counts as followed
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
@@ -540,6 +558,7 @@ class LowerBodyOptions:
     swing_lift_sunk_soles: bool = False  # low-passed swing soles below the floor are raised back above it in Cartesian space (off: it costs planned ZMP; see _lift_sunk_swing_soles)
     swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
     heading_rate_fraction: float | None = None  # e.g. 0.8: the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off, see the module doc for why)
+    leg_velocity_fraction: float | None = None  # e.g. 1.0: leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off, see the module doc for why)
     heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)
 
 
@@ -592,6 +611,8 @@ class LowerBodyResult:
     swing_yaw_limited: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> swing heading slowed
     yaw_rate_infeasible: np.ndarray | None = None  # no heading within the rate and the planted feet's yaw ranges
     refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (too short a swing to turn)
+    velocity_limited: np.ndarray | None = None  # (T,) bool: leg joints held to their speed, the pelvis re-solved (limit_leg_velocities)
+    velocity_moved_footprints: int = 0  # footprints moved to where a slowed swing landed (limit_leg_velocities)
 
 
 def _rot_z_all(yaw: np.ndarray) -> np.ndarray:
@@ -1020,6 +1041,9 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             smooth_legs(robot, res, stance, rate_hz, o)
         if o.stance_plant_rot_weight is not None:
             res.stance_replanted_frames = plant_stance_feet(robot, res, fp_idx, o.stance_plant_rot_weight)
+        if o.leg_velocity_fraction:
+            res.velocity_limited, res.velocity_moved_footprints = limit_leg_velocities(
+                robot, res, stance, fp_idx, rate_hz, o.leg_velocity_fraction, o)
     return res
 
 
@@ -1050,6 +1074,98 @@ def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str,
         res.unreachable[f][keep] = ~((ep[better] < REACHED_POS_M) & (er[better] < REACHED_ROT_RAD))
         changed += len(keep)
     return changed
+
+
+def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.ndarray],
+                         fp_idx: dict[str, np.ndarray], rate_hz: float, fraction: float,
+                         o: LowerBodyOptions) -> tuple[np.ndarray, int]:
+    """In place, frame after frame: where a leg joint would turn faster than ``fraction`` x its
+    velocity limit, every leg joint is kept inside that speed's box around the frame before and
+    the pelvis pose (an offset from the planned one, regularised towards it) is solved with both
+    legs (_joint_pelvis_solve) so that the soles stay where the planned angles put them (stance
+    weight 1, swing ``swing_weight_in_fix``). The pelvis and a swing sole then lag the plan and
+    catch up at the joints' speed. A swing that lags into its touch-down lands off its footprint:
+    that footprint is moved to where the sole lands (flat, on its floor height, the sole's
+    heading), so the foot does not slide onto it during the stance (``res.footprints`` and the
+    stance targets changed). Returns ((T,) bool: the frames slowed, footprints moved)."""
+    chains = {f: robot.leg_chain(f) for f in FEET}
+    batch = {f: batch_chain(chains[f]) for f in FEET}
+    step = {f: fraction * chains[f].v_max / rate_hz for f in FEET}
+    T = len(res.pelvis_pos)
+    slowed = np.zeros(T, bool)
+    moved_fp = {f: np.zeros(T, bool) for f in FEET}  # frames of moved footprints: their targets are not the plan's
+    n_moved = 0
+    x = np.zeros(6)
+
+    def world_soles(t0: int, t1: int, q: dict) -> dict:
+        out = {}
+        for f in FEET:
+            p, R = batch[f].pose(q[f], "sole")
+            out[f] = (res.pelvis_pos[t0:t1] + np.einsum("tij,tj->ti", res.pelvis_R[t0:t1], p), res.pelvis_R[t0:t1] @ R)
+        return out
+
+    # the soles where the planned angles put them (not the targets: where the plan misses a target,
+    # the planned pose is what is kept wherever the speeds allow)
+    planned = world_soles(0, T, res.leg_q)
+
+    def solve(t: int, x0: np.ndarray, seed: dict, box: dict):
+        weights = {f: np.array([1.0 if stance[f][t] else o.swing_weight_in_fix]) for f in FEET}
+        xs, qs = _joint_pelvis_solve(robot, res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1],
+                                     {f: (planned[f][0][t:t + 1], planned[f][1][t:t + 1]) for f in FEET}, seed,
+                                     weights, SLOWED_PELVIS_WEIGHT, SLOWED_PELVIS_WEIGHT, iters=60, x0=x0[None], q_bounds=box)
+        return xs[0], qs
+
+    for t in range(1, T):
+        prev = {f: res.leg_q[f][t - 1] for f in FEET}
+        if (not slowed[t - 1] and not any(moved_fp[f][t] for f in FEET)
+                and all(np.all(np.abs(res.leg_q[f][t] - prev[f]) <= step[f]) for f in FEET)):
+            continue
+        box = {}
+        for f in FEET:
+            lo = np.maximum(chains[f].q_lower, prev[f] - step[f])
+            box[f] = (np.minimum(lo, chains[f].q_upper)[None], np.minimum(chains[f].q_upper, prev[f] + step[f])[None])
+        x, qs = solve(t, x, {f: np.clip(res.leg_q[f][t:t + 1], *box[f]) for f in FEET}, box)
+        pelvis_t = (res.pelvis_pos[t].copy(), res.pelvis_R[t].copy())
+        res.pelvis_pos[t] = pelvis_t[0] + x[:3]
+        res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
+        soles = world_soles(t, t + 1, qs)
+        landed_off = [f for f in FEET if stance[f][t] and fp_idx[f][t] != fp_idx[f][t - 1]
+                      and np.linalg.norm(soles[f][0][0] - planned[f][0][t]) > REACHED_POS_M]
+        for f in landed_off:
+            i = int(fp_idx[f][t])
+            fp = res.footprints[i]
+            frames = np.flatnonzero(fp_idx[f] == i)
+            yaw = float(_heading(soles[f][1])[0])
+            pos = np.array([soles[f][0][0, 0], soles[f][0][0, 1], fp.position[2]])
+            res.footprints[i] = Footprint(f, fp.start_frame, fp.end_frame, pos, yaw)
+            res.foot_pos[f][frames] = pos
+            res.foot_R[f][frames] = rot_z(yaw)
+            planned[f][0][frames] = pos
+            planned[f][1][frames] = rot_z(yaw)
+            moved_fp[f][frames] = True
+            n_moved += 1
+        if landed_off:  # again, onto the moved footprint (flat, on the floor)
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            x, qs = solve(t, x, qs, box)
+            res.pelvis_pos[t] = pelvis_t[0] + x[:3]
+            res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
+            soles = world_soles(t, t + 1, qs)
+        moved = max(float(np.max(np.abs(qs[f][0] - res.leg_q[f][t]))) for f in FEET)
+        slowed[t] = moved > 1e-5 or float(np.max(np.abs(x))) > 1e-5
+        if not slowed[t]:
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            x = np.zeros(6)
+            continue
+        for f in FEET:
+            p_t, R_t = _sole_targets(res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1], res.foot_pos[f][t:t + 1],
+                                     res.foot_R[f][t:t + 1])
+            p, R = batch[f].pose(qs[f], "sole")
+            ep = float(np.linalg.norm(p_t - p))
+            er = float(np.linalg.norm(log3(R_t @ np.swapaxes(R, 1, 2))))
+            res.leg_q[f][t] = qs[f][0]
+            res.leg_position_error[f][t], res.leg_rotation_error[f][t] = ep, er
+            res.unreachable[f][t] = not (ep < REACHED_POS_M and er < REACHED_ROT_RAD)
+    return slowed, n_moved
 
 
 def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,
@@ -1309,23 +1425,43 @@ def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: fl
     return bad
 
 
+def _box_ls_exact(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """chain_batch.box_ls solved exactly, row by row (bounded least squares on the Cholesky factor
+    of H, scipy's BVLS): box_ls never frees a bound it fixed, which with the tight velocity boxes
+    of limit_leg_velocities left both stance soles of a double support off by centimetres."""
+    from scipy.linalg import cho_factor, solve_triangular
+    from scipy.optimize import lsq_linear
+
+    out = np.empty_like(g)
+    for i in range(len(g)):
+        L = cho_factor(H[i], lower=True)[0]
+        L = np.tril(L)
+        b = solve_triangular(L, g[i], lower=True)
+        out[i] = lsq_linear(L.T, b, bounds=(lo[i], hi[i]), method="bvls").x
+    return out
+
+
 def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray, targets: dict, q0: dict,
-                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf):
+                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf,
+                        x0: np.ndarray | None = None, q_bounds: dict | None = None):
     """Pelvis offsets (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
     box-bounded Gauss-Newton: feet on their targets (weighted: stance 1, swing small), the offsets
     regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad). For M frames at once, each on its
     own: ``p_pel`` (M,3), ``R_pel`` (M,3,3), ``targets`` foot -> ((M,3), (M,3,3)), ``q0`` foot ->
-    (M,6), ``weights`` foot -> (M,); a frame stops once its step is below 1e-6.
-    Returns ``(x (M,6), q foot -> (M,6))``."""
+    (M,6), ``weights`` foot -> (M,); a frame stops once its step is below 1e-6. ``x0`` (M,6): the
+    offsets to start from (default 0); ``q_bounds`` foot -> ((M,6) lower, (M,6) upper): per-frame
+    joint bounds instead of the joint limits (a velocity box). Returns ``(x (M,6), q foot -> (M,6))``."""
     chains = {f: robot.leg_chain(f) for f in FEET}
     batch = {f: batch_chain(chains[f]) for f in FEET}
     M = len(p_pel)
     n = 6 + sum(c.n for c in chains.values())
-    cur = np.concatenate([np.zeros((M, 6))] + [np.asarray(q0[f], float) for f in FEET], axis=1)
+    x_start = np.zeros((M, 6)) if x0 is None else np.asarray(x0, float)
+    cur = np.concatenate([x_start] + [np.asarray(q0[f], float) for f in FEET], axis=1)
     sl = {"left": slice(6, 6 + chains["left"].n), "right": slice(6 + chains["left"].n, n)}
-    lo = np.concatenate([np.full(6, -np.inf)] + [chains[f].q_lower for f in FEET])
-    hi = np.concatenate([np.full(6, np.inf)] + [chains[f].q_upper for f in FEET])
-    hi[2] = max_up  # how far the pelvis may be raised
+    bounds = q_bounds or {f: (chains[f].q_lower, chains[f].q_upper) for f in FEET}
+    lo = np.concatenate([np.full((M, 6), -np.inf)] + [np.broadcast_to(bounds[f][0], (M, chains[f].n)) for f in FEET], axis=1)
+    hi = np.concatenate([np.full((M, 6), np.inf)] + [np.broadcast_to(bounds[f][1], (M, chains[f].n)) for f in FEET], axis=1)
+    hi[:, 2] = max_up  # how far the pelvis may be raised
     reg = np.zeros((6, n))  # the offsets' regularisation rows
     reg[:3, :3] = w_pelvis * np.eye(3)
     reg[3:, 3:6] = w_rot * np.eye(3)
@@ -1360,7 +1496,7 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
             H += (wf ** 2)[:, None, None] * (At @ A)
             rhs += (wf ** 2)[:, None] * np.einsum("tij,tj->ti", At, e)
         c = cur[active]
-        dx = box_ls(H, rhs, lo - c, hi - c)
+        dx = (_box_ls_exact if q_bounds is not None else box_ls)(H, rhs, lo[active] - c, hi[active] - c)
         step = _max_abs(dx[:, 3:6])
         dx *= np.where(step > 0.3, 0.3 / np.maximum(step, 1e-300), 1.0)[:, None]
         cur[active] = c + dx

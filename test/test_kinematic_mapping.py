@@ -742,6 +742,33 @@ def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
     assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
 
 
+def test_leg_joints_held_to_their_velocity_limits_and_the_slowed_frames_reported():
+    """The same twist at 7.5 rad/s with leg_velocity_fraction: no leg joint goes over its velocity
+    limit, the frames where the legs were slowed are reported (and counted as not followed),
+    and the stance soles stay on their footprints (the pelvis lags instead)."""
+    from retarget_ros.lower_body import LowerBodyOptions, _rot_z_all
+
+    robot = RobotModel.load("talos")
+    lm, zmp, _ = walk(rate_hz=100.0)
+    T = len(lm.positions["pelvis"])
+    twist = 0.6 * np.sin(2 * np.pi * 2.0 * np.arange(T) / 100.0)
+    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", _rot_z_all(twist), lm.rotations["pelvis"])
+    legs = np.concatenate([robot.leg_joint_ids[f] for f in ("left", "right")])
+
+    def leg_rate_ratio(res):
+        return (np.abs(np.diff(res.motion.q_joints[:, legs], axis=0)) * 100.0 / robot.v_max[legs]).max()
+
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=1.0)))
+    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=None)))
+    assert leg_rate_ratio(off) > 1.3 and off.report.velocity_limited_frames == 0
+    assert leg_rate_ratio(res) <= 1.0 + 1e-9 and res.report.velocity_limit_violations == 0
+    rep = res.report
+    assert rep.velocity_limited_frames > 0 and rep.not_followed_frames >= rep.velocity_limited_frames
+    assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
+
+
 def test_heel_rise_pivots_about_the_toe_edge_only_in_the_double_support_before_lift_off():
     """lower_body.heel_rise: the sole turns about its fixed toe edge, eased in over the double
     support before the lift-off (capped by the pivot rate), and stays flat in single support."""
