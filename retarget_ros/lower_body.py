@@ -114,6 +114,18 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   frames: the pelvis offset starts within a frame), Talos modern 94.2 -> 90.3 %, salsa 67.5 ->
   54.6 % (others within 0.3 %); hence off. It runs ~25 s more over the six runs (the exact box
   solve, _box_ls_exact).
+  Where the violations come from (defaults, 100 Hz; Talos v_max hip yaw 3.87, hip roll / pitch
+  5.8, knee 7.0, ankle pitch 5.8, ankle roll 4.8 rad/s): Talos modern, 145 of 149 are the hip
+  yaw joints in the pirouette (5.26-5.80 s; reachable IK, no branch flip): the actor's pelvis
+  turns at up to 8 rad/s over planted feet, so the stance hip yaws follow at up to 2 x v_max for
+  0.5 s, 10-12 x at the one-frame re-footings (5.50, 5.56, 5.62 s: a foot lifted for a frame and
+  set down 0.4 rad turned). Talos salsa (494): all six leg joints, in swing kicks (4.45, 8.75,
+  9.3-10.3, 11.7-12.9, 14.7 s; up to 4.6 x), in the deep squat's stances at 6.2-6.9 s whose
+  targets are out of reach (knee, hip pitch, ankle up to 5.6 x) and at its one-frame swings
+  6.77-6.96 s (up to 6.9 x). Talos walk (5): the knee in the double support before a lift-off
+  (1.02-1.17 x). G1 modern (10): hip yaw / roll at the same three re-footings (1.1-1.3 x); G1
+  salsa (10): the one-frame swings at 6.77 / 6.89 s (hip roll, knee, ankle pitch up to 1.9 x)
+  and three single frames with out-of-reach swing targets (11.0-11.8 s).
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix),
   ``heel_rise_s`` (the trailing sole pivots on its toe edge before a lift-off, :func:`heel_rise`).
