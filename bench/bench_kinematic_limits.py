@@ -30,19 +30,11 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="g1,talos")
     ap.add_argument("--clips", default="modern,salsa,walk")
-    ap.add_argument("--heading-rate-fraction", type=float, default=None)
-    ap.add_argument("--leg-velocity-fraction", type=float, default=None)
     add_support_args(ap)
     args = ap.parse_args()
-    from retarget_ros.lower_body import LowerBodyOptions
     from retarget_ros.pipeline import PipelineOptions, convert_clip
 
-    lower = LowerBodyOptions()
-    if args.heading_rate_fraction is not None:
-        lower.heading_rate_fraction = args.heading_rate_fraction
-    if args.leg_velocity_fraction is not None:
-        lower.leg_velocity_fraction = args.leg_velocity_fraction
-    options = PipelineOptions(compare_nakaoka=False, perform=False, kinematic=kinematic_options(args, lower))
+    options = PipelineOptions(compare_nakaoka=False, perform=False, kinematic=kinematic_options(args))
 
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):

@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_real_clips.py [--robots g1,talos] [--clips default,modern,salsa,walk]
         [--support-motion-cutoff-hz 5] [--support-motion-window-s 0.08]   (support_phases.SupportOptions)
+        [--heading-rate-fraction 0.8] [--leg-velocity-fraction 1.0]   (lower_body.LowerBodyOptions)
         [--preset walk] [--control-rates 200,250,333]
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
@@ -62,11 +63,16 @@ def add_support_args(ap: argparse.ArgumentParser) -> None:
                     help="support_phases.SupportOptions.motion_cutoff_hz (default: the option's)")
     ap.add_argument("--support-motion-window-s", type=float, default=None,
                     help="support_phases.SupportOptions.motion_window_s (default: the option's)")
+    ap.add_argument("--heading-rate-fraction", type=float, default=None,
+                    help="lower_body.LowerBodyOptions.heading_rate_fraction (default: the option's)")
+    ap.add_argument("--leg-velocity-fraction", type=float, default=None,
+                    help="lower_body.LowerBodyOptions.leg_velocity_fraction (default: the option's)")
 
 
-def kinematic_options(args, lower=None):
-    """KinematicOptions with the support (and lower-body) options given on the command line."""
+def kinematic_options(args):
+    """KinematicOptions with the support and lower-body options given on the command line."""
     from retarget_ros.kinematic_mapping import KinematicOptions
+    from retarget_ros.lower_body import LowerBodyOptions
     from retarget_ros.support_phases import SupportOptions
 
     support = SupportOptions()
@@ -74,7 +80,12 @@ def kinematic_options(args, lower=None):
         support.motion_cutoff_hz = args.support_motion_cutoff_hz
     if args.support_motion_window_s is not None:
         support.motion_window_s = args.support_motion_window_s
-    return KinematicOptions(support=support, **({} if lower is None else {"lower": lower}))
+    lower = LowerBodyOptions()
+    if args.heading_rate_fraction is not None:
+        lower.heading_rate_fraction = args.heading_rate_fraction
+    if args.leg_velocity_fraction is not None:
+        lower.leg_velocity_fraction = args.leg_velocity_fraction
+    return KinematicOptions(support=support, lower=lower)
 
 
 def main() -> int:

@@ -101,19 +101,23 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
   every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
 * ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
-  fraction of their velocity limits frame after frame, the pelvis re-solved with both legs so the
-  stance soles stay (it lags the plan and catches up), a swing that lands late moves its
-  footprint to where it lands (:func:`limit_leg_velocities`); the slowed frames are reported
-  (``velocity_limited``, the kinematic report's ``velocity_limited_frames`` and not followed).
-  Measured at 100 Hz: velocity violations G1 modern / salsa / walk 10 / 10 / 0 -> 0 / 0 / 0 with
-  stance slide / floor unchanged (0.4 / 0.3, 1.5 / 3.4, 0.1 / 0.1 mm), Talos 149 / 494 / 5 ->
-  0 / 0 / 0 but its stance slide 0.9 / 10.1 / 0.1 -> 41 / 40 / 0.1 mm, floor 0.2 / 9.8 / 0.1 ->
-  19 / 10 / 0.1 mm (the pirouette's and the salsa's double supports: both soles planted, both
-  legs at their speeds, no pelvis pose left that keeps both; a forward pass cannot slow the
-  legs ahead of them), and planned multibody ZMP inside G1 modern 91.5 -> 82.3 % (9 slowed
-  frames: the pelvis offset starts within a frame), Talos modern 94.2 -> 90.3 %, salsa 67.5 ->
-  54.6 % (others within 0.3 %); hence off. It runs ~25 s more over the six runs (the exact box
-  solve, _box_ls_exact).
+  fraction of their velocity limits frame after frame (:func:`limit_leg_velocities`): the pelvis
+  is re-solved with the planted legs so the stance soles stay (it lags the plan and catches up),
+  a swing leg takes its planned angles as far as the speeds allow, and a swing that cannot land
+  on its footprint without a pelvis jump moves that footprint to where it lands; the slowed
+  frames are reported (``velocity_limited``; the kinematic report's ``velocity_limited_frames``,
+  counted as not followed). Measured at 100 Hz (bench_kinematic_limits / bench_real_clips
+  ``--leg-velocity-fraction 1.0``): velocity violations G1 modern / salsa / walk 10 / 10 / 0 ->
+  0 / 0 / 0, stance slide 0.4 / 1.5 / 0.1 -> 0.4 / 4.5 / 0.1 mm, floor 0.3 / 3.4 / 0.1 -> 0.3 /
+  3.4 / 0.1 mm, planned multibody ZMP inside 91.5 / 55.0 / 91.0 -> 89.4 / 55.9 / 91.0 %; Talos
+  149 / 494 / 5 -> 0 / 0 / 0, but slide 0.9 / 10.1 / 0.1 -> 43 / 16 / 0.1 mm, floor 0.2 / 9.8 /
+  0.1 -> 35 / 8.6 / 0.1 mm and planned ZMP inside 94.2 / 67.5 / 97.8 -> 68.1 / 60.3 / 97.8 %:
+  the pirouette turns the pelvis at twice the hip yaw speed for 0.5 s, the pelvis falls up to
+  ~1 rad behind and the swings land far from their footprints (moved up to 20 cm). With
+  ``heading_rate_fraction`` 0.8 as well (the heading planned within the yaw speed): Talos modern
+  0 violations, slide / floor 1.6 / 1.6 mm, planned ZMP inside 84.8 %; salsa 0 violations,
+  10.3 / 30.5 mm, 64.2 %. Hence off. It costs ~5-25 s over the six runs (the exact box solve
+  of each slowed frame, _box_ls_exact).
   Where the violations come from (defaults, 100 Hz; Talos v_max hip yaw 3.87, hip roll / pitch
   5.8, knee 7.0, ankle pitch 5.8, ankle roll 4.8 rad/s): Talos modern, 145 of 149 are the hip
   yaw joints in the pirouette (5.26-5.80 s; reachable IK, no branch flip): the actor's pelvis
@@ -177,6 +181,11 @@ def branch_jump(rate_hz: float | None) -> float:
 # a lag of 1 rad weighs as much as 2 mm of stance-sole error (0.05, the pelvis fix's, let the
 # Talos pirouette's stance soles slide 50 mm for a pelvis 1 rad behind)
 SLOWED_PELVIS_WEIGHT = 0.002
+LANDING_JUMP = (0.005, 0.02)  # m, rad: the most a landing may move a slowed pelvis in one frame
+# ... and of a slowed swing sole to its target, weaker still: the pelvis keeps to the plan and the
+# swing lags (at 0.05 the one-frame re-footings of the CMU pirouette moved the G1 pelvis 5 cm and
+# 0.19 rad for a frame, towards the swing target: planned ZMP inside 91.5 -> 82.3 %)
+SLOWED_SWING_WEIGHT = 0.0005
 HEADING_FOLLOWED_RAD = 0.02  # a pelvis heading this close to the actor's counts as followed
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
@@ -1092,14 +1101,15 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
                          fp_idx: dict[str, np.ndarray], rate_hz: float, fraction: float,
                          o: LowerBodyOptions) -> tuple[np.ndarray, int]:
     """In place, frame after frame: where a leg joint would turn faster than ``fraction`` x its
-    velocity limit, every leg joint is kept inside that speed's box around the frame before and
-    the pelvis pose (an offset from the planned one, regularised towards it) is solved with both
-    legs (_joint_pelvis_solve) so that the soles stay where the planned angles put them (stance
-    weight 1, swing ``swing_weight_in_fix``). The pelvis and a swing sole then lag the plan and
-    catch up at the joints' speed. A swing that lags into its touch-down lands off its footprint:
-    that footprint is moved to where the sole lands (flat, on its floor height, the sole's
-    heading), so the foot does not slide onto it during the stance (``res.footprints`` and the
-    stance targets changed). Returns ((T,) bool: the frames slowed, footprints moved)."""
+    velocity limit, every leg joint is kept inside that speed's box around the frame before; the
+    pelvis pose (an offset from the planned one, pulled back to it by SLOWED_PELVIS_WEIGHT) is
+    solved with the planted legs (_joint_pelvis_solve, exact box solve) so that their soles stay
+    where the planned angles put them; a swing leg takes its planned angles clipped to its box
+    (it lags and catches up at the joints' speed). A landing sole the legs cannot put on its
+    footprint without moving the pelvis more than LANDING_JUMP is solved as a swing one and its
+    footprint moved to where it lands (flat, on its floor height, the sole's heading;
+    ``res.footprints`` and the stance targets changed), so it does not slide onto it. Returns
+    ((T,) bool: the frames slowed, footprints moved)."""
     chains = {f: robot.leg_chain(f) for f in FEET}
     batch = {f: batch_chain(chains[f]) for f in FEET}
     step = {f: fraction * chains[f].v_max / rate_hz for f in FEET}
@@ -1120,8 +1130,14 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
     # the planned pose is what is kept wherever the speeds allow)
     planned = world_soles(0, T, res.leg_q)
 
-    def solve(t: int, x0: np.ndarray, seed: dict, box: dict):
-        weights = {f: np.array([1.0 if stance[f][t] else o.swing_weight_in_fix]) for f in FEET}
+    def solve(t: int, x0: np.ndarray, seed: dict, box: dict, soft: tuple = ()):
+        # a swing leg (and a landing one in ``soft``) takes its planned angles as far as its box
+        # lets it (a joint-space rate limit: the swing keeps its shape and lags); the pelvis is
+        # left to the stance soles and its pull to the plan
+        planted = {f: stance[f][t] and f not in soft for f in FEET}
+        box = {f: box[f] if planted[f] else (np.clip(res.leg_q[f][t:t + 1], *box[f]),) * 2 for f in FEET}
+        seed = {f: np.clip(seed[f], *box[f]) for f in FEET}
+        weights = {f: np.array([1.0 if planted[f] else 0.0]) for f in FEET}
         xs, qs = _joint_pelvis_solve(robot, res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1],
                                      {f: (planned[f][0][t:t + 1], planned[f][1][t:t + 1]) for f in FEET}, seed,
                                      weights, SLOWED_PELVIS_WEIGHT, SLOWED_PELVIS_WEIGHT, iters=60, x0=x0[None], q_bounds=box)
@@ -1136,13 +1152,29 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
         for f in FEET:
             lo = np.maximum(chains[f].q_lower, prev[f] - step[f])
             box[f] = (np.minimum(lo, chains[f].q_upper)[None], np.minimum(chains[f].q_upper, prev[f] + step[f])[None])
-        x, qs = solve(t, x, {f: np.clip(res.leg_q[f][t:t + 1], *box[f]) for f in FEET}, box)
+        # a landing sole that the legs cannot put on its footprint without a jump of the pelvis
+        # (LANDING_JUMP) is solved as a swing one: the footprint moves where it lands (a stance
+        # target pulled the G1 pelvis 5 cm for a frame at the pirouette's one-frame re-footings)
+        landing = tuple(f for f in FEET if stance[f][t] and fp_idx[f][t] != fp_idx[f][t - 1])
+        seed = {f: np.clip(res.leg_q[f][t:t + 1], *box[f]) for f in FEET}
         pelvis_t = (res.pelvis_pos[t].copy(), res.pelvis_R[t].copy())
+        x_try, qs = solve(t, x, seed, box)
+        if landing:
+            res.pelvis_pos[t] = pelvis_t[0] + x_try[:3]
+            res.pelvis_R[t] = exp3(x_try[3:][None])[0] @ pelvis_t[1]
+            soles = world_soles(t, t + 1, qs)
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            met = all(np.linalg.norm(soles[f][0][0] - planned[f][0][t]) <= REACHED_POS_M for f in landing)
+            if met and np.max(np.abs(x_try[:3] - x[:3])) < LANDING_JUMP[0] and np.max(np.abs(x_try[3:] - x[3:])) < LANDING_JUMP[1]:
+                landing = ()
+        if landing:
+            x, qs = solve(t, x, seed, box, landing)
+        else:
+            x = x_try
         res.pelvis_pos[t] = pelvis_t[0] + x[:3]
         res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
         soles = world_soles(t, t + 1, qs)
-        landed_off = [f for f in FEET if stance[f][t] and fp_idx[f][t] != fp_idx[f][t - 1]
-                      and np.linalg.norm(soles[f][0][0] - planned[f][0][t]) > REACHED_POS_M]
+        landed_off = [f for f in landing if np.linalg.norm(soles[f][0][0] - planned[f][0][t]) > REACHED_POS_M]
         for f in landed_off:
             i = int(fp_idx[f][t])
             fp = res.footprints[i]
@@ -1156,7 +1188,7 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
             planned[f][1][frames] = rot_z(yaw)
             moved_fp[f][frames] = True
             n_moved += 1
-        if landed_off:  # again, onto the moved footprint (flat, on the floor)
+        if landing:  # again, the landing soles onto their (moved) footprints (flat, on the floor)
             res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
             x, qs = solve(t, x, qs, box)
             res.pelvis_pos[t] = pelvis_t[0] + x[:3]
@@ -1446,10 +1478,15 @@ def _box_ls_exact(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) 
 
     out = np.empty_like(g)
     for i in range(len(g)):
-        L = cho_factor(H[i], lower=True)[0]
-        L = np.tril(L)
-        b = solve_triangular(L, g[i], lower=True)
-        out[i] = lsq_linear(L.T, b, bounds=(lo[i], hi[i]), method="bvls").x
+        free = hi[i] - lo[i] > 1e-12  # equal bounds pin a variable (BVLS wants lower < upper)
+        out[i] = lo[i]
+        if not free.any():
+            continue
+        Hf = H[i][np.ix_(free, free)]
+        gf = g[i][free] - H[i][np.ix_(free, ~free)] @ lo[i][~free]
+        L = np.tril(cho_factor(Hf, lower=True)[0])
+        b = solve_triangular(L, gf, lower=True)
+        out[i, free] = lsq_linear(L.T, b, bounds=(lo[i][free], hi[i][free]), method="bvls").x
     return out
 
 
