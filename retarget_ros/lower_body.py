@@ -100,6 +100,13 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   0.8 -> 40 mm (the pelvis fix then moves nothing); hence off until that is understood.
   ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
   every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
+* ``short_stance_move_s`` (off by default, 0.1 s measured): a stance this short whose sole the
+  legs still miss (after plant_stance_feet) is moved to where they put it
+  (:func:`move_short_missed_stances`). The Talos salsa's 6-frame stance at 6.90 s (the glide rule
+  adds it after the min-stance cleaning; out of the right leg's reach in the deep squat): stance
+  slide 10.1 -> 8.2 mm, floor 9.8 -> 7.9 mm (the sole still drifts over the six frames, and the
+  left foot's long stance after it slides 6.6 mm too), but planned multibody ZMP inside Talos
+  salsa 67.5 -> 65.7 % (all other clips and robots unchanged); hence off.
 * ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
   fraction of their velocity limits frame after frame (:func:`limit_leg_velocities`): the pelvis
   is re-solved with the planted legs so the stance soles stay (it lags the plan and catches up),
@@ -579,6 +586,7 @@ class LowerBodyOptions:
     swing_lift_sunk_soles: bool = False  # low-passed swing soles below the floor are raised back above it in Cartesian space (off: it costs planned ZMP; see _lift_sunk_swing_soles)
     swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
     heading_rate_fraction: float | None = None  # e.g. 0.8: the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off, see the module doc for why)
+    short_stance_move_s: float | None = None  # e.g. 0.1: a stance this short the legs cannot meet is moved to where they put the sole (move_short_missed_stances; None: off, it costs planned ZMP)
     leg_velocity_fraction: float | None = None  # e.g. 1.0: leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off, see the module doc for why)
     heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)
 
@@ -633,6 +641,7 @@ class LowerBodyResult:
     yaw_rate_infeasible: np.ndarray | None = None  # no heading within the rate and the planted feet's yaw ranges
     refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (too short a swing to turn)
     velocity_limited: np.ndarray | None = None  # (T,) bool: leg joints held to their speed, the pelvis re-solved (limit_leg_velocities)
+    short_stances_moved: int = 0  # short footprints moved to where the legs put the sole (move_short_missed_stances)
     velocity_moved_footprints: int = 0  # footprints moved to where a slowed swing landed (limit_leg_velocities)
 
 
@@ -1062,10 +1071,51 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             smooth_legs(robot, res, stance, rate_hz, o)
         if o.stance_plant_rot_weight is not None:
             res.stance_replanted_frames = plant_stance_feet(robot, res, fp_idx, o.stance_plant_rot_weight)
+        if o.short_stance_move_s:
+            res.short_stances_moved = move_short_missed_stances(robot, res, fp_idx, round(o.short_stance_move_s * rate_hz),
+                                                                o.stance_plant_rot_weight or ROT_WEIGHT)
         if o.leg_velocity_fraction:
             res.velocity_limited, res.velocity_moved_footprints = limit_leg_velocities(
                 robot, res, stance, fp_idx, rate_hz, o.leg_velocity_fraction, o)
     return res
+
+
+def move_short_missed_stances(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], max_frames: int,
+                              rot_weight: float, tol_pos: float = REACHED_POS_M) -> int:
+    """In place: a footprint of at most ``max_frames`` whose sole the leg still misses by more than
+    ``tol_pos`` is moved to where the leg puts the sole (mean sole position and heading over its
+    frames, on its floor height) and its frames re-solved (orientation weight ``rot_weight``);
+    kept where its largest slide and height from the footprint go down. Returns footprints moved."""
+    moved = 0
+    for f in FEET:
+        chain = robot.leg_chain(f)
+        bc = batch_chain(chain)
+        idx = fp_idx[f]
+        for i in np.unique(idx[(idx >= 0) & (res.leg_position_error[f] > tol_pos)]):
+            ts = np.flatnonzero(idx == i)
+            if len(ts) > max_frames:
+                continue
+            fp = res.footprints[i]
+
+            def sole_errors(q, pos):
+                p, R = bc.pose(q, "sole")
+                pw = res.pelvis_pos[ts] + np.einsum("tij,tj->ti", res.pelvis_R[ts], p)
+                return max(float(np.max(np.hypot(*(pw[:, :2] - pos[:2]).T))), float(np.max(np.abs(pw[:, 2] - pos[2])))), pw, res.pelvis_R[ts] @ R
+
+            before, pw, Rw = sole_errors(res.leg_q[f][ts], fp.position)
+            yaw = float(np.arctan2(np.mean(np.sin(_heading(Rw))), np.mean(np.cos(_heading(Rw)))))
+            pos = np.array([pw[:, 0].mean(), pw[:, 1].mean(), fp.position[2]])
+            p_t, R_t = _sole_targets(res.pelvis_pos[ts], res.pelvis_R[ts], np.tile(pos, (len(ts), 1)),
+                                     np.tile(rot_z(yaw), (len(ts), 1, 1)))
+            q, ep, er = _pose_ik_frames(chain, p_t, R_t, res.leg_q[f][ts], 1e-4, 1e-3, 30, rot_weight)
+            after = sole_errors(q, pos)[0]
+            if after < before - 1e-4:
+                res.footprints[i] = Footprint(f, fp.start_frame, fp.end_frame, pos, yaw)
+                res.foot_pos[f][ts], res.foot_R[f][ts] = pos, rot_z(yaw)
+                res.leg_q[f][ts], res.leg_position_error[f][ts], res.leg_rotation_error[f][ts] = q, ep, er
+                res.unreachable[f][ts] = ~((ep < REACHED_POS_M) & (er < REACHED_ROT_RAD))
+                moved += 1
+    return moved
 
 
 def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], rot_weight: float,

@@ -673,6 +673,28 @@ def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
     assert planted.report.position_limit_violations == 0
 
 
+def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real_landmarks):
+    """The salsa's 6-frame stance at 6.90 s (100 Hz; the glide rule makes it) is out of the Talos
+    right leg's reach: with short_stance_move_s its footprint moves to where the leg puts the sole
+    and the largest stance slide and height (both on it) drop."""
+    from dataclasses import replace
+
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    if "salsa" not in real_landmarks:
+        pytest.skip("salsa missing")
+    lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / CLIPS["salsa"][0]))
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
+    robot = RobotModel.load("talos")
+    opts = KinematicOptions(clip="salsa", rate_hz=100.0)
+    off = map_kinematic(lm, robot, zmp, opts)
+    on = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, short_stance_move_s=0.1)))
+    assert off.lower.short_stances_moved == 0 and on.lower.short_stances_moved > 0
+    assert on.report.stance_slide_max_m < off.report.stance_slide_max_m - 0.001
+    assert on.report.stance_height_max_m < off.report.stance_height_max_m - 0.001
+
+
 def test_swing_low_pass_sinks_the_walk_swing_and_the_cartesian_lift_raises_it(real_landmarks):
     """The joint-space swing low-pass (smooth_swing_hz) flattens FunctionalWalk's swings on the G1
     until the sole corners go below the floor; without the lift the report counts many such
