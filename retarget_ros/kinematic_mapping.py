@@ -135,6 +135,7 @@ class KinematicReport:
                 f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
                 f"tilt {self.stance_tilt_max_rad:.2f} rad, heading slowed {self.heading_limited_frames} "
                 f"(max {self.heading_lag_max_rad:.2f} rad), swing yaw slowed {self.swing_yaw_limited_frames}, "
+                f"legs slowed {self.velocity_limited_frames}, "
                 f"not followed {self.not_followed_frames}, swing below floor {1000 * self.swing_below_floor_max_m:.0f} mm "
                 f"({self.swing_below_floor_frames} frames > {1000 * SWING_FLOOR_TOL_M:.0f} mm), "
                 f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
