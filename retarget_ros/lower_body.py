@@ -100,6 +100,43 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   0.8 -> 40 mm (the pelvis fix then moves nothing); hence off until that is understood.
   ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
   every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
+* ``short_stance_move_s`` (off by default, 0.1 s measured): a stance this short whose sole the
+  legs still miss (after plant_stance_feet) is moved to where they put it
+  (:func:`move_short_missed_stances`). The Talos salsa's 6-frame stance at 6.90 s (the glide rule
+  adds it after the min-stance cleaning; out of the right leg's reach in the deep squat): stance
+  slide 10.1 -> 8.2 mm, floor 9.8 -> 7.9 mm (the sole still drifts over the six frames, and the
+  left foot's long stance after it slides 6.6 mm too), but planned multibody ZMP inside Talos
+  salsa 67.5 -> 65.7 % (all other clips and robots unchanged); hence off.
+* ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
+  fraction of their velocity limits frame after frame (:func:`limit_leg_velocities`): the pelvis
+  is re-solved with the planted legs so the stance soles stay (it lags the plan and catches up),
+  a swing leg takes its planned angles as far as the speeds allow, and a swing that cannot land
+  on its footprint without a pelvis jump moves that footprint to where it lands; the slowed
+  frames are reported (``velocity_limited``; the kinematic report's ``velocity_limited_frames``,
+  counted as not followed). Measured at 100 Hz (bench_kinematic_limits / bench_real_clips
+  ``--leg-velocity-fraction 1.0``): velocity violations G1 modern / salsa / walk 10 / 10 / 0 ->
+  0 / 0 / 0, stance slide 0.4 / 1.5 / 0.1 -> 0.4 / 4.5 / 0.1 mm, floor 0.3 / 3.4 / 0.1 -> 0.3 /
+  3.4 / 0.1 mm, planned multibody ZMP inside 91.5 / 55.0 / 91.0 -> 89.4 / 55.9 / 91.0 %; Talos
+  149 / 494 / 5 -> 0 / 0 / 0, but slide 0.9 / 10.1 / 0.1 -> 43 / 16 / 0.1 mm, floor 0.2 / 9.8 /
+  0.1 -> 35 / 8.6 / 0.1 mm and planned ZMP inside 94.2 / 67.5 / 97.8 -> 68.1 / 60.3 / 97.8 %:
+  the pirouette turns the pelvis at twice the hip yaw speed for 0.5 s, the pelvis falls up to
+  ~1 rad behind and the swings land far from their footprints (moved up to 20 cm). With
+  ``heading_rate_fraction`` 0.8 as well (the heading planned within the yaw speed): Talos modern
+  0 violations, slide / floor 1.6 / 1.6 mm, planned ZMP inside 84.8 %; salsa 0 violations,
+  10.3 / 30.5 mm, 64.2 %. Hence off. It costs ~5-25 s over the six runs (the exact box solve
+  of each slowed frame, _box_ls_exact).
+  Where the violations come from (defaults, 100 Hz; Talos v_max hip yaw 3.87, hip roll / pitch
+  5.8, knee 7.0, ankle pitch 5.8, ankle roll 4.8 rad/s): Talos modern, 145 of 149 are the hip
+  yaw joints in the pirouette (5.26-5.80 s; reachable IK, no branch flip): the actor's pelvis
+  turns at up to 8 rad/s over planted feet, so the stance hip yaws follow at up to 2 x v_max for
+  0.5 s, 10-12 x at the one-frame re-footings (5.50, 5.56, 5.62 s: a foot lifted for a frame and
+  set down 0.4 rad turned). Talos salsa (494): all six leg joints, in swing kicks (4.45, 8.75,
+  9.3-10.3, 11.7-12.9, 14.7 s; up to 4.6 x), in the deep squat's stances at 6.2-6.9 s whose
+  targets are out of reach (knee, hip pitch, ankle up to 5.6 x) and at its one-frame swings
+  6.77-6.96 s (up to 6.9 x). Talos walk (5): the knee in the double support before a lift-off
+  (1.02-1.17 x). G1 modern (10): hip yaw / roll at the same three re-footings (1.1-1.3 x); G1
+  salsa (10): the one-frame swings at 6.77 / 6.89 s (hip roll, knee, ankle pitch up to 1.9 x)
+  and three single frames with out-of-reach swing targets (11.0-11.8 s).
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``swing_clearance_m`` (a smooth mid-swing lift), ``pelvis_fix_max_up_m`` (no raising in the fix),
   ``heel_rise_s`` (the trailing sole pivots on its toe edge before a lift-off, :func:`heel_rise`).
@@ -147,6 +184,15 @@ def branch_jump(rate_hz: float | None) -> float:
     """BRANCH_JUMP for a frame rate: a joint moves further between frames at lower rates (at
     30 Hz the dance's legs move 0.1 rad per frame without changing IK branch)."""
     return BRANCH_JUMP * max(1.0, 100.0 / rate_hz) if rate_hz else BRANCH_JUMP
+# per m and per rad: the pull of a slowed pelvis back to the plan (limit_leg_velocities); weak, so
+# a lag of 1 rad weighs as much as 2 mm of stance-sole error (0.05, the pelvis fix's, let the
+# Talos pirouette's stance soles slide 50 mm for a pelvis 1 rad behind)
+SLOWED_PELVIS_WEIGHT = 0.002
+LANDING_JUMP = (0.005, 0.02)  # m, rad: the most a landing may move a slowed pelvis in one frame
+# ... and of a slowed swing sole to its target, weaker still: the pelvis keeps to the plan and the
+# swing lags (at 0.05 the one-frame re-footings of the CMU pirouette moved the G1 pelvis 5 cm and
+# 0.19 rad for a frame, towards the swing target: planned ZMP inside 91.5 -> 82.3 %)
+SLOWED_SWING_WEIGHT = 0.0005
 HEADING_FOLLOWED_RAD = 0.02  # a pelvis heading this close to the actor's counts as followed
 BATCH_ITER = 10  # LM iterations of the batched first pass (reachable targets take 3-7 from the initial pose)
 SMALL_BATCH = 24  # frames: fewer are solved one by one (a batch's fixed cost per iteration is ~25 frames' work)
@@ -540,6 +586,8 @@ class LowerBodyOptions:
     swing_lift_sunk_soles: bool = False  # low-passed swing soles below the floor are raised back above it in Cartesian space (off: it costs planned ZMP; see _lift_sunk_swing_soles)
     swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
     heading_rate_fraction: float | None = None  # e.g. 0.8: the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off, see the module doc for why)
+    short_stance_move_s: float | None = None  # e.g. 0.1: a stance this short the legs cannot meet is moved to where they put the sole (move_short_missed_stances; None: off, it costs planned ZMP)
+    leg_velocity_fraction: float | None = None  # e.g. 1.0: leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off, see the module doc for why)
     heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)
 
 
@@ -592,6 +640,9 @@ class LowerBodyResult:
     swing_yaw_limited: dict[str, np.ndarray] = field(default_factory=dict)  # foot -> swing heading slowed
     yaw_rate_infeasible: np.ndarray | None = None  # no heading within the rate and the planted feet's yaw ranges
     refoot_yaw_limited_footprints: int = 0  # footprints turned less than the actor's (too short a swing to turn)
+    velocity_limited: np.ndarray | None = None  # (T,) bool: leg joints held to their speed, the pelvis re-solved (limit_leg_velocities)
+    short_stances_moved: int = 0  # short footprints moved to where the legs put the sole (move_short_missed_stances)
+    velocity_moved_footprints: int = 0  # footprints moved to where a slowed swing landed (limit_leg_velocities)
 
 
 def _rot_z_all(yaw: np.ndarray) -> np.ndarray:
@@ -1020,7 +1071,51 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             smooth_legs(robot, res, stance, rate_hz, o)
         if o.stance_plant_rot_weight is not None:
             res.stance_replanted_frames = plant_stance_feet(robot, res, fp_idx, o.stance_plant_rot_weight)
+        if o.short_stance_move_s:
+            res.short_stances_moved = move_short_missed_stances(robot, res, fp_idx, round(o.short_stance_move_s * rate_hz),
+                                                                o.stance_plant_rot_weight or ROT_WEIGHT)
+        if o.leg_velocity_fraction:
+            res.velocity_limited, res.velocity_moved_footprints = limit_leg_velocities(
+                robot, res, stance, fp_idx, rate_hz, o.leg_velocity_fraction, o)
     return res
+
+
+def move_short_missed_stances(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], max_frames: int,
+                              rot_weight: float, tol_pos: float = REACHED_POS_M) -> int:
+    """In place: a footprint of at most ``max_frames`` whose sole the leg still misses by more than
+    ``tol_pos`` is moved to where the leg puts the sole (mean sole position and heading over its
+    frames, on its floor height) and its frames re-solved (orientation weight ``rot_weight``);
+    kept where its largest slide and height from the footprint go down. Returns footprints moved."""
+    moved = 0
+    for f in FEET:
+        chain = robot.leg_chain(f)
+        bc = batch_chain(chain)
+        idx = fp_idx[f]
+        for i in np.unique(idx[(idx >= 0) & (res.leg_position_error[f] > tol_pos)]):
+            ts = np.flatnonzero(idx == i)
+            if len(ts) > max_frames:
+                continue
+            fp = res.footprints[i]
+
+            def sole_errors(q, pos):
+                p, R = bc.pose(q, "sole")
+                pw = res.pelvis_pos[ts] + np.einsum("tij,tj->ti", res.pelvis_R[ts], p)
+                return max(float(np.max(np.hypot(*(pw[:, :2] - pos[:2]).T))), float(np.max(np.abs(pw[:, 2] - pos[2])))), pw, res.pelvis_R[ts] @ R
+
+            before, pw, Rw = sole_errors(res.leg_q[f][ts], fp.position)
+            yaw = float(np.arctan2(np.mean(np.sin(_heading(Rw))), np.mean(np.cos(_heading(Rw)))))
+            pos = np.array([pw[:, 0].mean(), pw[:, 1].mean(), fp.position[2]])
+            p_t, R_t = _sole_targets(res.pelvis_pos[ts], res.pelvis_R[ts], np.tile(pos, (len(ts), 1)),
+                                     np.tile(rot_z(yaw), (len(ts), 1, 1)))
+            q, ep, er = _pose_ik_frames(chain, p_t, R_t, res.leg_q[f][ts], 1e-4, 1e-3, 30, rot_weight)
+            after = sole_errors(q, pos)[0]
+            if after < before - 1e-4:
+                res.footprints[i] = Footprint(f, fp.start_frame, fp.end_frame, pos, yaw)
+                res.foot_pos[f][ts], res.foot_R[f][ts] = pos, rot_z(yaw)
+                res.leg_q[f][ts], res.leg_position_error[f][ts], res.leg_rotation_error[f][ts] = q, ep, er
+                res.unreachable[f][ts] = ~((ep < REACHED_POS_M) & (er < REACHED_ROT_RAD))
+                moved += 1
+    return moved
 
 
 def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str, np.ndarray], rot_weight: float,
@@ -1050,6 +1145,121 @@ def plant_stance_feet(robot: RobotModel, res: LowerBodyResult, fp_idx: dict[str,
         res.unreachable[f][keep] = ~((ep[better] < REACHED_POS_M) & (er[better] < REACHED_ROT_RAD))
         changed += len(keep)
     return changed
+
+
+def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.ndarray],
+                         fp_idx: dict[str, np.ndarray], rate_hz: float, fraction: float,
+                         o: LowerBodyOptions) -> tuple[np.ndarray, int]:
+    """In place, frame after frame: where a leg joint would turn faster than ``fraction`` x its
+    velocity limit, every leg joint is kept inside that speed's box around the frame before; the
+    pelvis pose (an offset from the planned one, pulled back to it by SLOWED_PELVIS_WEIGHT) is
+    solved with the planted legs (_joint_pelvis_solve, exact box solve) so that their soles stay
+    where the planned angles put them; a swing leg takes its planned angles clipped to its box
+    (it lags and catches up at the joints' speed). A landing sole the legs cannot put on its
+    footprint without moving the pelvis more than LANDING_JUMP is solved as a swing one and its
+    footprint moved to where it lands (flat, on its floor height, the sole's heading;
+    ``res.footprints`` and the stance targets changed), so it does not slide onto it. Returns
+    ((T,) bool: the frames slowed, footprints moved)."""
+    chains = {f: robot.leg_chain(f) for f in FEET}
+    batch = {f: batch_chain(chains[f]) for f in FEET}
+    step = {f: fraction * chains[f].v_max / rate_hz for f in FEET}
+    T = len(res.pelvis_pos)
+    slowed = np.zeros(T, bool)
+    moved_fp = {f: np.zeros(T, bool) for f in FEET}  # frames of moved footprints: their targets are not the plan's
+    n_moved = 0
+    x = np.zeros(6)
+
+    def world_soles(t0: int, t1: int, q: dict) -> dict:
+        out = {}
+        for f in FEET:
+            p, R = batch[f].pose(q[f], "sole")
+            out[f] = (res.pelvis_pos[t0:t1] + np.einsum("tij,tj->ti", res.pelvis_R[t0:t1], p), res.pelvis_R[t0:t1] @ R)
+        return out
+
+    # the soles where the planned angles put them (not the targets: where the plan misses a target,
+    # the planned pose is what is kept wherever the speeds allow)
+    planned = world_soles(0, T, res.leg_q)
+
+    def solve(t: int, x0: np.ndarray, seed: dict, box: dict, soft: tuple = ()):
+        # a swing leg (and a landing one in ``soft``) takes its planned angles as far as its box
+        # lets it (a joint-space rate limit: the swing keeps its shape and lags); the pelvis is
+        # left to the stance soles and its pull to the plan
+        planted = {f: stance[f][t] and f not in soft for f in FEET}
+        box = {f: box[f] if planted[f] else (np.clip(res.leg_q[f][t:t + 1], *box[f]),) * 2 for f in FEET}
+        seed = {f: np.clip(seed[f], *box[f]) for f in FEET}
+        weights = {f: np.array([1.0 if planted[f] else 0.0]) for f in FEET}
+        xs, qs = _joint_pelvis_solve(robot, res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1],
+                                     {f: (planned[f][0][t:t + 1], planned[f][1][t:t + 1]) for f in FEET}, seed,
+                                     weights, SLOWED_PELVIS_WEIGHT, SLOWED_PELVIS_WEIGHT, iters=60, x0=x0[None], q_bounds=box)
+        return xs[0], qs
+
+    for t in range(1, T):
+        prev = {f: res.leg_q[f][t - 1] for f in FEET}
+        if (not slowed[t - 1] and not any(moved_fp[f][t] for f in FEET)
+                and all(np.all(np.abs(res.leg_q[f][t] - prev[f]) <= step[f]) for f in FEET)):
+            continue
+        box = {}
+        for f in FEET:
+            lo = np.maximum(chains[f].q_lower, prev[f] - step[f])
+            box[f] = (np.minimum(lo, chains[f].q_upper)[None], np.minimum(chains[f].q_upper, prev[f] + step[f])[None])
+        # a landing sole that the legs cannot put on its footprint without a jump of the pelvis
+        # (LANDING_JUMP) is solved as a swing one: the footprint moves where it lands (a stance
+        # target pulled the G1 pelvis 5 cm for a frame at the pirouette's one-frame re-footings)
+        landing = tuple(f for f in FEET if stance[f][t] and fp_idx[f][t] != fp_idx[f][t - 1])
+        seed = {f: np.clip(res.leg_q[f][t:t + 1], *box[f]) for f in FEET}
+        pelvis_t = (res.pelvis_pos[t].copy(), res.pelvis_R[t].copy())
+        x_try, qs = solve(t, x, seed, box)
+        if landing:
+            res.pelvis_pos[t] = pelvis_t[0] + x_try[:3]
+            res.pelvis_R[t] = exp3(x_try[3:][None])[0] @ pelvis_t[1]
+            soles = world_soles(t, t + 1, qs)
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            met = all(np.linalg.norm(soles[f][0][0] - planned[f][0][t]) <= REACHED_POS_M for f in landing)
+            if met and np.max(np.abs(x_try[:3] - x[:3])) < LANDING_JUMP[0] and np.max(np.abs(x_try[3:] - x[3:])) < LANDING_JUMP[1]:
+                landing = ()
+        if landing:
+            x, qs = solve(t, x, seed, box, landing)
+        else:
+            x = x_try
+        res.pelvis_pos[t] = pelvis_t[0] + x[:3]
+        res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
+        soles = world_soles(t, t + 1, qs)
+        landed_off = [f for f in landing if np.linalg.norm(soles[f][0][0] - planned[f][0][t]) > REACHED_POS_M]
+        for f in landed_off:
+            i = int(fp_idx[f][t])
+            fp = res.footprints[i]
+            frames = np.flatnonzero(fp_idx[f] == i)
+            yaw = float(_heading(soles[f][1])[0])
+            pos = np.array([soles[f][0][0, 0], soles[f][0][0, 1], fp.position[2]])
+            res.footprints[i] = Footprint(f, fp.start_frame, fp.end_frame, pos, yaw)
+            res.foot_pos[f][frames] = pos
+            res.foot_R[f][frames] = rot_z(yaw)
+            planned[f][0][frames] = pos
+            planned[f][1][frames] = rot_z(yaw)
+            moved_fp[f][frames] = True
+            n_moved += 1
+        if landing:  # again, the landing soles onto their (moved) footprints (flat, on the floor)
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            x, qs = solve(t, x, qs, box)
+            res.pelvis_pos[t] = pelvis_t[0] + x[:3]
+            res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
+            soles = world_soles(t, t + 1, qs)
+        moved = max(float(np.max(np.abs(qs[f][0] - res.leg_q[f][t]))) for f in FEET)
+        slowed[t] = moved > 1e-5 or float(np.max(np.abs(x))) > 1e-5
+        if not slowed[t]:
+            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            x = np.zeros(6)
+            continue
+        for f in FEET:
+            p_t, R_t = _sole_targets(res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1], res.foot_pos[f][t:t + 1],
+                                     res.foot_R[f][t:t + 1])
+            p, R = batch[f].pose(qs[f], "sole")
+            ep = float(np.linalg.norm(p_t - p))
+            er = float(np.linalg.norm(log3(R_t @ np.swapaxes(R, 1, 2))))
+            res.leg_q[f][t] = qs[f][0]
+            res.leg_position_error[f][t], res.leg_rotation_error[f][t] = ep, er
+            res.unreachable[f][t] = not (ep < REACHED_POS_M and er < REACHED_ROT_RAD)
+    return slowed, n_moved
 
 
 def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.ndarray, foot_pos: dict,
@@ -1309,23 +1519,48 @@ def _stance_bad(res: LowerBodyResult, stance: dict[str, np.ndarray], tol_pos: fl
     return bad
 
 
+def _box_ls_exact(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """chain_batch.box_ls solved exactly, row by row (bounded least squares on the Cholesky factor
+    of H, scipy's BVLS): box_ls never frees a bound it fixed, which with the tight velocity boxes
+    of limit_leg_velocities left both stance soles of a double support off by centimetres."""
+    from scipy.linalg import cho_factor, solve_triangular
+    from scipy.optimize import lsq_linear
+
+    out = np.empty_like(g)
+    for i in range(len(g)):
+        free = hi[i] - lo[i] > 1e-12  # equal bounds pin a variable (BVLS wants lower < upper)
+        out[i] = lo[i]
+        if not free.any():
+            continue
+        Hf = H[i][np.ix_(free, free)]
+        gf = g[i][free] - H[i][np.ix_(free, ~free)] @ lo[i][~free]
+        L = np.tril(cho_factor(Hf, lower=True)[0])
+        b = solve_triangular(L, gf, lower=True)
+        out[i, free] = lsq_linear(L.T, b, bounds=(lo[i][free], hi[i][free]), method="bvls").x
+    return out
+
+
 def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray, targets: dict, q0: dict,
-                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf):
+                        weights: dict, w_pelvis: float, w_rot: float, iters: int = 15, max_up: float = np.inf,
+                        x0: np.ndarray | None = None, q_bounds: dict | None = None):
     """Pelvis offsets (translation dp, world rotation vector dth: R' = exp(dth) R) + both legs,
     box-bounded Gauss-Newton: feet on their targets (weighted: stance 1, swing small), the offsets
     regularised by ``w_pelvis`` (per m) and ``w_rot`` (per rad). For M frames at once, each on its
     own: ``p_pel`` (M,3), ``R_pel`` (M,3,3), ``targets`` foot -> ((M,3), (M,3,3)), ``q0`` foot ->
-    (M,6), ``weights`` foot -> (M,); a frame stops once its step is below 1e-6.
-    Returns ``(x (M,6), q foot -> (M,6))``."""
+    (M,6), ``weights`` foot -> (M,); a frame stops once its step is below 1e-6. ``x0`` (M,6): the
+    offsets to start from (default 0); ``q_bounds`` foot -> ((M,6) lower, (M,6) upper): per-frame
+    joint bounds instead of the joint limits (a velocity box). Returns ``(x (M,6), q foot -> (M,6))``."""
     chains = {f: robot.leg_chain(f) for f in FEET}
     batch = {f: batch_chain(chains[f]) for f in FEET}
     M = len(p_pel)
     n = 6 + sum(c.n for c in chains.values())
-    cur = np.concatenate([np.zeros((M, 6))] + [np.asarray(q0[f], float) for f in FEET], axis=1)
+    x_start = np.zeros((M, 6)) if x0 is None else np.asarray(x0, float)
+    cur = np.concatenate([x_start] + [np.asarray(q0[f], float) for f in FEET], axis=1)
     sl = {"left": slice(6, 6 + chains["left"].n), "right": slice(6 + chains["left"].n, n)}
-    lo = np.concatenate([np.full(6, -np.inf)] + [chains[f].q_lower for f in FEET])
-    hi = np.concatenate([np.full(6, np.inf)] + [chains[f].q_upper for f in FEET])
-    hi[2] = max_up  # how far the pelvis may be raised
+    bounds = q_bounds or {f: (chains[f].q_lower, chains[f].q_upper) for f in FEET}
+    lo = np.concatenate([np.full((M, 6), -np.inf)] + [np.broadcast_to(bounds[f][0], (M, chains[f].n)) for f in FEET], axis=1)
+    hi = np.concatenate([np.full((M, 6), np.inf)] + [np.broadcast_to(bounds[f][1], (M, chains[f].n)) for f in FEET], axis=1)
+    hi[:, 2] = max_up  # how far the pelvis may be raised
     reg = np.zeros((6, n))  # the offsets' regularisation rows
     reg[:3, :3] = w_pelvis * np.eye(3)
     reg[3:, 3:6] = w_rot * np.eye(3)
@@ -1360,7 +1595,7 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
             H += (wf ** 2)[:, None, None] * (At @ A)
             rhs += (wf ** 2)[:, None] * np.einsum("tij,tj->ti", At, e)
         c = cur[active]
-        dx = box_ls(H, rhs, lo - c, hi - c)
+        dx = (_box_ls_exact if q_bounds is not None else box_ls)(H, rhs, lo[active] - c, hi[active] - c)
         step = _max_abs(dx[:, 3:6])
         dx *= np.where(step > 0.3, 0.3 / np.maximum(step, 1e-300), 1.0)[:, None]
         cur[active] = c + dx

@@ -673,6 +673,28 @@ def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
     assert planted.report.position_limit_violations == 0
 
 
+def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real_landmarks):
+    """The salsa's 6-frame stance at 6.90 s (100 Hz; the glide rule makes it) is out of the Talos
+    right leg's reach: with short_stance_move_s its footprint moves to where the leg puts the sole
+    and the largest stance slide and height (both on it) drop."""
+    from dataclasses import replace
+
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    if "salsa" not in real_landmarks:
+        pytest.skip("salsa missing")
+    lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / CLIPS["salsa"][0]))
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
+    robot = RobotModel.load("talos")
+    opts = KinematicOptions(clip="salsa", rate_hz=100.0)
+    off = map_kinematic(lm, robot, zmp, opts)
+    on = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, short_stance_move_s=0.1)))
+    assert off.lower.short_stances_moved == 0 and on.lower.short_stances_moved > 0
+    assert on.report.stance_slide_max_m < off.report.stance_slide_max_m - 0.001
+    assert on.report.stance_height_max_m < off.report.stance_height_max_m - 0.001
+
+
 def test_swing_low_pass_sinks_the_walk_swing_and_the_cartesian_lift_raises_it(real_landmarks):
     """The joint-space swing low-pass (smooth_swing_hz) flattens FunctionalWalk's swings on the G1
     until the sole corners go below the floor; without the lift the report counts many such
@@ -739,6 +761,33 @@ def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
     rep = res.report
     assert rep.heading_limited_frames > 0 and rep.not_followed_frames >= rep.heading_limited_frames
     assert off.report.heading_limited_frames == 0
+    assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
+
+
+def test_leg_joints_held_to_their_velocity_limits_and_the_slowed_frames_reported():
+    """The same twist at 7.5 rad/s with leg_velocity_fraction: no leg joint goes over its velocity
+    limit, the frames where the legs were slowed are reported (and counted as not followed),
+    and the stance soles stay on their footprints (the pelvis lags instead)."""
+    from retarget_ros.lower_body import LowerBodyOptions, _rot_z_all
+
+    robot = RobotModel.load("talos")
+    lm, zmp, _ = walk(rate_hz=100.0)
+    T = len(lm.positions["pelvis"])
+    twist = 0.6 * np.sin(2 * np.pi * 2.0 * np.arange(T) / 100.0)
+    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", _rot_z_all(twist), lm.rotations["pelvis"])
+    legs = np.concatenate([robot.leg_joint_ids[f] for f in ("left", "right")])
+
+    def leg_rate_ratio(res):
+        return (np.abs(np.diff(res.motion.q_joints[:, legs], axis=0)) * 100.0 / robot.v_max[legs]).max()
+
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=1.0)))
+    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=None)))
+    assert leg_rate_ratio(off) > 1.3 and off.report.velocity_limited_frames == 0
+    assert leg_rate_ratio(res) <= 1.0 + 1e-9 and res.report.velocity_limit_violations == 0
+    rep = res.report
+    assert rep.velocity_limited_frames > 0 and rep.not_followed_frames >= rep.velocity_limited_frames
     assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
 
 
