@@ -119,7 +119,8 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
         d = d / np.where(ld > 1e-12, ld, 1.0)
         dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
         ok = np.concatenate([n_ok, d_ok], axis=1)
-        h = (dirs @ Vt).max(axis=2)  # support function h_K(n)
+        # support function h_K(n), the max taken along the middle axis (numpy reduces a short last axis slowly)
+        h = np.swapaxes(dirs @ Vt, 1, 2).copy().max(axis=1)
         val = h - (dirs @ p[:, :, None])[:, :, 0]
         val = np.where(ok, val, np.inf)
         margin = val.min(axis=1)
