@@ -38,7 +38,7 @@ def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), as ``pin.log3`` per matrix."""
     v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    s2 = np.linalg.norm(v, axis=-1)  # 2 sin(theta)
+    s2 = row_norm(v)  # 2 sin(theta)
     theta = np.arctan2(s2, tr - 1.0)  # accurate near 0, unlike arccos
     # theta / (2 sin theta), with its series near 0
     small = theta < 1e-4
@@ -149,12 +149,17 @@ class BatchChain:
         frames = self.joint_frames(q, self.frames[key][0])
         return self.frame_pose(key, frames[0], frames[1])
 
-    def frame_jacobian(self, key: str, frames: tuple[list, list, list], p_frame: np.ndarray) -> np.ndarray:
+    def frame_jacobian(self, key: str, frames: tuple[list, list, list], p_frame: np.ndarray,
+                       out: np.ndarray | None = None) -> np.ndarray:
         """(T, 6, n) Jacobian [linear; angular] of a tracked frame at ``p_frame`` (T,3) from
-        ``joint_frames``' output."""
+        ``joint_frames``' output; into ``out`` (T, 6, n) if given (e.g. a view of a bigger one)."""
         _, ps, axes = frames
         k = self.frames[key][0]  # joints downstream of the frame do not move it
-        J = np.zeros((len(p_frame), 6, self.n))
+        if out is None:
+            J = np.zeros((len(p_frame), 6, self.n))
+        else:
+            J = out
+            J[:, :, k:] = 0.0
         if k:
             W = np.stack(axes[1:k + 1], axis=2)  # (T, 3, k): the joint axes
             D = p_frame[:, :, None] - np.stack(ps[1:k + 1], axis=2)  # joint origin -> frame
@@ -241,7 +246,7 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
         for _ in range(TRIALS):
             f = a[pending]
             dq = np.linalg.solve(JtJ[pending] + (lam[f] + damping)[:, None, None] * eye, g[pending][:, :, None])[:, :, 0]
-            step = np.max(np.abs(dq), axis=1)
+            step = row_max_abs(dq)
             dq *= np.minimum(1.0, MAX_STEP / np.maximum(step, 1e-300))[:, None]
             q_new = np.clip(q[f] + dq, lo, hi)
             e_new, J_new = pose_error(bc, key, p_t[f], R_t[f], q_new, with_jacobian=True)
@@ -275,6 +280,24 @@ def exp3(w: np.ndarray) -> np.ndarray:
     b = np.where(small, 0.5 - th * th / 24.0, (1.0 - np.cos(th)) / (safe * safe))  # (1-cos th)/th^2
     K = skew(w)
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def row_norm(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` of (..., k) arrays, k < 8: the same values (numpy sums so
+    few squares in order too), without numpy's slow reduction over a short last axis."""
+    s = v[..., 0] * v[..., 0]
+    for i in range(1, v.shape[-1]):
+        s += v[..., i] * v[..., i]
+    return np.sqrt(s)
+
+
+def row_max_abs(a: np.ndarray) -> np.ndarray:
+    """``np.max(np.abs(a), axis=-1)`` of (..., k) arrays: the same values, the columns compared
+    one by one (numpy reduces a short last axis slowly)."""
+    m = np.abs(a[..., 0])
+    for i in range(1, a.shape[-1]):
+        np.maximum(m, np.abs(a[..., i]), out=m)
+    return m
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

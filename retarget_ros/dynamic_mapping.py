@@ -127,7 +127,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from .chain_batch import batch_chain, cross, log3
+from .chain_batch import batch_chain, cross, log3, row_max_abs, row_norm
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
@@ -382,13 +382,15 @@ class _Kinematics:
             self.fixed_q = np.setdiff1d(np.arange(self.model.nq), self.moving_q)
         self._rest = None  # what the batched evaluation takes from the last pinocchio pass (_remember_rest)
         self._frames = None  # (pelvis xy and legs, both legs' world joint frames) of the last batched pass
+        self._base_cols_of = None  # the _rest whose base columns Jc and Jf hold (batched passes write only the legs')
 
     def evaluate(self, q_all: np.ndarray) -> None:
         if self._batched_for(q_all):
+            self._set_base_columns()
             moment = self._rest.moment + self._leg_pass(q_all, 0) + self._leg_pass(q_all, 1)
             self.com[:] = q_all[:, :3] + moment / self.mass
-            self.Jc[:, :, :3] = self._rest.base_R  # every body moves with the base
             return
+        self._base_cols_of = None  # pinocchio overwrites every column
         model, data, cols = self.model, self.data, self.cols
         fl, fr = self.fids
         jcj, ufp, jcom, gfj = pin.computeJointJacobians, pin.updateFramePlacement, pin.jacobianCenterOfMass, pin.getFrameJacobian
@@ -453,18 +455,27 @@ class _Kinematics:
         coms = [p + (R.reshape(-1, 3) @ lever).reshape(T, 3) for R, p, lever in zip(Rs[1:], ps[1:], self.body_lever[k])]
         return np.stack(ps[1:], axis=1), np.stack(coms, axis=1)
 
+    def _set_base_columns(self) -> None:
+        """The columns of Jc and Jf that the legs do not change, once per _rest: every body moves
+        with the base, whose linear velocity is in the base frame; a sole does not move with the
+        other leg."""
+        if self._base_cols_of is self._rest:
+            return
+        self.Jc[:, :, :3] = self._rest.base_R
+        self.Jf[:] = 0.0
+        self.Jf[:, :, :3, :3] = self._rest.base_R
+        self._base_cols_of = self._rest
+
     def _leg_pass(self, q_all: np.ndarray, k: int) -> np.ndarray:
-        """Leg k for all frames: its sole pose, sole and CoM Jacobians (into the arrays) and hip
-        position; returns its mass moment about the pelvis origin (T,3), world axes."""
+        """Leg k for all frames: its sole pose, sole and CoM Jacobians (into the arrays; the base
+        columns are _set_base_columns') and hip position; returns its mass moment about the pelvis
+        origin (T,3), world axes."""
         bc, c = self.legs[k], self.leg_c[k]
         frames = self._leg_frames(q_all)[k]
         Rs, ps, axes = frames
         self.foot_pos[k], self.foot_R[k] = bc.frame_pose("sole", Rs, ps)
         self.hip_pos[k] = bc.frame_pose("hip", Rs, ps)[0]
-        Jf = self.Jf[k]
-        Jf[:] = 0.0
-        Jf[:, :3, :3] = self._rest.base_R  # the free-flyer's linear velocity is in the base frame
-        Jf[:, :, c] = bc.frame_jacobian("sole", frames, self.foot_pos[k])
+        bc.frame_jacobian("sole", frames, self.foot_pos[k], out=self.Jf[k][:, :, c])
         origins, coms = self._body_coms(k, frames)
         m = self.body_mass[k]
         moment_below = np.cumsum((m[:, None] * coms)[:, ::-1], axis=1)[:, ::-1]  # of the bodies from joint j down
@@ -565,7 +576,9 @@ class _Kinematics:
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
     """Solve J X = B per frame (T,6,6)\\(T,6,k) with a Tikhonov term (damping = lambda^2, scalar or (T,))."""
     Jt = np.swapaxes(J, 1, 2)
-    H = Jt @ J + np.asarray(damping, float).reshape(-1, 1, 1) * np.eye(J.shape[2])
+    H = Jt @ J
+    diag = np.einsum("tii->ti", H)  # a writable view: the damping added in place, no (T,n,n) temporaries
+    diag += np.asarray(damping, float).reshape(-1, 1)
     return np.linalg.solve(H, Jt @ B)
 
 
@@ -622,7 +635,7 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         H += opt.foot_priority * (Rt @ R)
         g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
     d = np.linalg.solve(H, g[:, :, None])[:, :, 0]
-    nd = np.linalg.norm(d, axis=1)
+    nd = row_norm(d)
     d *= np.minimum(1.0, opt.max_step_m / np.maximum(nd, 1e-300))[:, None]
     return A, W, d
 
@@ -639,14 +652,14 @@ def _reach_project(kin, d, target_pos, target_R, opt, riding=None):
         dz = kin.hip_pos[k][:, 2] - ankle[:, 2]
         r = np.sqrt(np.maximum((opt.reach_fraction * kin.reach[k]) ** 2 - dz**2, 0.0))
         centres.append(c)
-        r = np.maximum(r, np.linalg.norm(c, axis=1))
+        r = np.maximum(r, row_norm(c))
         radii.append(r if riding is None else np.where(riding[k] > 0, np.inf, r))
     for _ in range(4):  # alternating projections onto the two discs
         for c, r in zip(centres, radii):
             v = d - c
-            nv = np.linalg.norm(v, axis=1)
+            nv = row_norm(v)
             d = c + v * np.minimum(1.0, r / np.maximum(nv, 1e-300))[:, None]
-    return d, np.linalg.norm(d - d_free, axis=1) > 1e-9
+    return d, row_norm(d - d_free) > 1e-9
 
 
 def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np.ndarray]:
@@ -730,7 +743,7 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
             for k in range(2):
                 A[k][rows], W[k][rows] = A_r[k], W_r[k]
             dq = _leg_joint_steps(A, W, d, free)
-    big = np.maximum(np.abs(dq[0]).max(axis=1), np.abs(dq[1]).max(axis=1))
+    big = np.maximum(row_max_abs(dq[0]), row_max_abs(dq[1]))
     sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
     if opt.clamp_joint_limits:
         # step until the first free joint reaches its limit (it is locked in the next iteration)
@@ -780,7 +793,7 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, rid
             free = free * (1.0 - push)
         if riding is not None:
             dq = dq * (1.0 - riding[k])[:, None]
-        big = np.abs(dq).max(axis=1)
+        big = row_max_abs(dq)
         sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
         q[:, leg_q[k]] = np.clip(qk + sc[:, None] * dq, lo_k, hi_k)
 
@@ -961,7 +974,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                     sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity,
                                     start_xy=pins[0], end_xy=pins[1])
                     com_des = sol.com
-                    unreached.append(int(np.sum(np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > UNREACHED_M)))
+                    unreached.append(int(np.sum(row_norm(kin.com[:, :2] - com_des[:, :2]) > UNREACHED_M)))
                     if give_up is not None and it == give_up[0] and min(unreached[1:]) > give_up[1]:
                         return None
                 t2 = time.perf_counter()
@@ -969,7 +982,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 ride_pos = _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt)
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, ride_pos, target_R, base_xy_to_local, leg_q,
                                                           leg_c, all_leg_q, lo, hi, opt, riding)
-                nd = np.linalg.norm(d, axis=1)
+                nd = row_norm(d)
                 reach_limited = int(reach_mask.sum())
                 step_sum += nd
                 step_max = max(step_max, float(np.percentile(nd, 95)))
@@ -1000,7 +1013,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 timings["multibody_zmp"] += time.perf_counter() - t0
                 # frames where the pendulum CoM is met (not limited by reach): there the remaining
                 # error is the pendulum-model error the feedback is meant to remove
-                com_ok = np.linalg.norm(c_[:, :2] - com_des[:, :2], axis=1) < 2e-3
+                com_ok = row_norm(c_[:, :2] - com_des[:, :2]) < 2e-3
                 ok = np.isfinite(p_mb).all(axis=1) & (np.asarray(motion.support) != FLIGHT) & com_ok & ~reach_mask
                 e = p_des - p_mb
                 ne = np.linalg.norm(e, axis=1, keepdims=True)
