@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError
+from .rowwise import row_max_abs, row_norm
 
 MAX_STEP = 0.3  # rad: largest joint change of one LM step
 TRIALS = 4  # damping increases (x10) tried before an iteration gives up
@@ -280,24 +281,6 @@ def exp3(w: np.ndarray) -> np.ndarray:
     b = np.where(small, 0.5 - th * th / 24.0, (1.0 - np.cos(th)) / (safe * safe))  # (1-cos th)/th^2
     K = skew(w)
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
-
-
-def row_norm(v: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(v, axis=-1)`` of (..., k) arrays, k < 8: the same values (numpy sums so
-    few squares in order too), without numpy's slow reduction over a short last axis."""
-    s = v[..., 0] * v[..., 0]
-    for i in range(1, v.shape[-1]):
-        s += v[..., i] * v[..., i]
-    return np.sqrt(s)
-
-
-def row_max_abs(a: np.ndarray) -> np.ndarray:
-    """``np.max(np.abs(a), axis=-1)`` of (..., k) arrays: the same values, the columns compared
-    one by one (numpy reduces a short last axis slowly)."""
-    m = np.abs(a[..., 0])
-    for i in range(1, a.shape[-1]):
-        np.maximum(m, np.abs(a[..., i]), out=m)
-    return m
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -127,12 +127,13 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from .chain_batch import batch_chain, cross, log3, row_max_abs, row_norm
+from .chain_batch import batch_chain, cross, log3
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
+from .rowwise import row_max_abs, row_norm, row_sq_sum
 from .support_polygon import fraction_inside, pull_inside, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
@@ -609,7 +610,7 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
     for k in range(2):
         Jl = kin.Jf[k][:, :, leg_c[k]] * free[k][:, None, :]  # (T,6,6) sole w.r.t. its free leg joints
         Jlb = kin.Jf[k][:, :, :3] @ base_xy_to_local  # (T,6,2) sole w.r.t. pelvis xy
-        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
                            max(opt.damping, 1e-12) + 1e-3 * e2)
         # a riding leg follows (1 - riding) of the step and corrects that much of its sole error
@@ -782,7 +783,7 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, rid
         lo_k, hi_k = lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6]
         qk = q[:, leg_q[k]]
         Jl = kin.Jf[k][:, :, leg_c[k]]
-        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         free = np.ones((q.shape[0], 6))
         for _ in range(2):
             dq = _batched_lstsq(wt[None, :, None] * Jl * free[:, None, :], (wt * err[k])[:, :, None],

@@ -128,6 +128,7 @@ from .chain_batch import (
 from .filters import lowpass, orthonormalize, rate_limited_path
 from .footprint import FEET, Footprint
 from .robot_model import RobotModel, as_se3, rot_z
+from .rowwise import row_max_abs
 from .support_polygon import lowest_corner_z
 
 # --------------------------------------------------------------------------------------------
@@ -261,10 +262,6 @@ def leg_ik(robot: RobotModel, pelvis_pose, foot_pose, foot: str, q_seed=None, *,
     return q
 
 
-def _max_abs(a: np.ndarray) -> np.ndarray:
-    return np.max(np.abs(a), axis=-1)
-
-
 def _sole_targets(pelvis_pos, pelvis_R, foot_pos, foot_R) -> tuple[np.ndarray, np.ndarray]:
     """Sole targets in the pelvis frame, (T,3) and (T,3,3)."""
     RpT = np.swapaxes(np.asarray(pelvis_R, float), 1, 2)
@@ -356,7 +353,7 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
     lo, hi = chain.q_lower, chain.q_upper
     sinking = {}  # swing frame -> how far its sole ends below the target (re-solved after the loop)
     for t in range(Tn):
-        if first is not None and first[3][t] and _max_abs(first[0][t] - q) <= jump:
+        if first is not None and first[3][t] and np.abs(first[0][t] - q).max() <= jump:
             q, out[t], ep[t], er[t] = first[0][t], first[0][t], first[1][t], first[2][t]
             continue
         Rp = pelvis_R[t]
@@ -1361,10 +1358,10 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
             rhs += (wf ** 2)[:, None] * np.einsum("tij,tj->ti", At, e)
         c = cur[active]
         dx = box_ls(H, rhs, lo - c, hi - c)
-        step = _max_abs(dx[:, 3:6])
+        step = row_max_abs(dx[:, 3:6])
         dx *= np.where(step > 0.3, 0.3 / np.maximum(step, 1e-300), 1.0)[:, None]
         cur[active] = c + dx
-        active = active[_max_abs(dx) >= 1e-6]
+        active = active[row_max_abs(dx) >= 1e-6]
     return cur[:, :6], {f: cur[:, sl[f]] for f in FEET}
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+from .rowwise import row_norm
 
 _PAIRS = np.triu_indices(8, 1)
 
@@ -104,7 +105,7 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
     i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
     e = V[:, j] - V[:, i]  # (T, P, 2)
     n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
-    ln = np.linalg.norm(n, axis=-1, keepdims=True)
+    ln = row_norm(n)[..., None]
     edge_ok = ln[..., 0] > 1e-9
     n = n / np.where(ln > 1e-9, ln, 1.0)
     n = np.concatenate([n, -n], axis=1)
@@ -114,7 +115,7 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
     for points in points_xy:
         p = np.asarray(points, float).reshape(-1, 2)
         d = p[:, None, :] - V  # vertex -> point directions
-        ld = np.linalg.norm(d, axis=-1, keepdims=True)
+        ld = row_norm(d)[..., None]
         d_ok = ld[..., 0] > 1e-12
         d = d / np.where(ld > 1e-12, ld, 1.0)
         dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
