@@ -37,6 +37,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import InputError
 from .filters import lowpass, orthonormalize
@@ -412,9 +413,16 @@ def sole_poses(robot: RobotModel, motion: RobotMotion) -> tuple[np.ndarray, np.n
     qf = motion.q_full_all()
     pos = np.empty((motion.frame_count, 2, 3))
     rot = np.empty((motion.frame_count, 2, 3, 3))
+    # robot.sole_pose's placements, straight on pinocchio: the joints once a frame and only the
+    # two sole frames (not all frames), on a private Data (the robot's cached kinematics stay)
+    model = robot.model
+    data = model.createData()
+    fids = [robot.sole_frame_ids[foot] for foot in FEET]
     for t in range(motion.frame_count):
-        for k, foot in enumerate(FEET):
-            pos[t, k], rot[t, k] = robot.sole_pose(qf[t], foot)
+        pin.forwardKinematics(model, data, qf[t])
+        for k, fid in enumerate(fids):
+            M = pin.updateFramePlacement(model, data, fid)
+            pos[t, k], rot[t, k] = M.translation, M.rotation
     return pos, rot
 
 
