@@ -160,23 +160,22 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
         # then towards the centroid, the least way that meets the margin (bisection: the margin
         # is concave along a line through a convex polygon); at most to the centroid
         to_c = centroid - q
-        if _hull_margin(centroid, hull) <= margin_m:
+        normals = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+        if _hull_margin(centroid, a, normals) <= margin_m:
             p[t] = centroid
             continue
         lo, hi = 0.0, 1.0
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, hull) >= margin_m else (mid, hi)
+            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, a, normals) >= margin_m else (mid, hi)
         p[t] = q + hi * to_c
     return p, moved
 
 
-def _hull_margin(p: np.ndarray, hull: np.ndarray) -> float:
-    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)."""
-    a, b = hull, np.roll(hull, -1, axis=0)
-    e = b - a
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
-    return float(np.min(np.einsum("ij,ij->i", n, p[None] - a)))
+def _hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> float:
+    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)
+    given by its vertices (k, 2) and the inward unit normals (k, 2) of the edges from each."""
+    return float(np.min(np.einsum("ij,ij->i", normals, p[None] - vertices)))
 
 
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
