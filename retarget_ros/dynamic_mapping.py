@@ -384,6 +384,7 @@ class _Kinematics:
         self._rest = None  # what the batched evaluation takes from the last pinocchio pass (_remember_rest)
         self._frames = None  # (pelvis xy and legs, both legs' world joint frames) of the last batched pass
         self._base_cols_of = None  # the _rest whose base columns Jc and Jf hold (batched passes write only the legs')
+        self._bodies = [None, None]  # per leg (joint frames, _body_coms of them)
 
     def evaluate(self, q_all: np.ndarray) -> None:
         if self._batched_for(q_all):
@@ -449,12 +450,18 @@ class _Kinematics:
         self._frames = (moving.copy(), frames)
         return frames
 
-    def _body_coms(self, k: int, frames: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """Joint origins and body CoMs (T,6,3) of leg k in the world."""
-        Rs, ps, _ = frames
+    def _body_coms(self, k: int, frames: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint origins, body CoMs and joint axes (T,6,3) of leg k in the world (read only: kept
+        with ``frames`` for the evaluation and the centroidal pass that share them)."""
+        kept = self._bodies[k]
+        if kept is not None and kept[0] is frames:
+            return kept[1]
+        Rs, ps, axes = frames
         T = len(ps[0])
         coms = [p + (R.reshape(-1, 3) @ lever).reshape(T, 3) for R, p, lever in zip(Rs[1:], ps[1:], self.body_lever[k])]
-        return np.stack(ps[1:], axis=1), np.stack(coms, axis=1)
+        out = np.stack(ps[1:], axis=1), np.stack(coms, axis=1), np.stack(axes[1:], axis=1)
+        self._bodies[k] = (frames, out)
+        return out
 
     def _set_base_columns(self) -> None:
         """The columns of Jc and Jf that the legs do not change, once per _rest: every body moves
@@ -473,16 +480,16 @@ class _Kinematics:
         origin (T,3), world axes."""
         bc, c = self.legs[k], self.leg_c[k]
         frames = self._leg_frames(q_all)[k]
-        Rs, ps, axes = frames
+        Rs, ps, _ = frames
         self.foot_pos[k], self.foot_R[k] = bc.frame_pose("sole", Rs, ps)
         self.hip_pos[k] = bc.frame_pose("hip", Rs, ps)[0]
         bc.frame_jacobian("sole", frames, self.foot_pos[k], out=self.Jf[k][:, :, c])
-        origins, coms = self._body_coms(k, frames)
+        origins, coms, w = self._body_coms(k, frames)
         m = self.body_mass[k]
         moment_below = np.cumsum((m[:, None] * coms)[:, ::-1], axis=1)[:, ::-1]  # of the bodies from joint j down
         mass_below = np.cumsum(m[::-1])[::-1]
         # joint j moves the bodies from j down: dc/dq_j = sum_i m_i w_j x (c_i - p_j) / M
-        Jcom = cross(np.stack(axes[1:], axis=1), moment_below - mass_below[:, None] * origins) / self.mass
+        Jcom = cross(w, moment_below - mass_below[:, None] * origins) / self.mass
         self.Jc[:, :, c] = np.swapaxes(Jcom, 1, 2)
         return self._leg_moment(k, coms, q_all)
 
@@ -496,10 +503,9 @@ class _Kinematics:
         """Leg k's mass moment about the pelvis origin, momentum rate (m c'') and moment rate about
         the pelvis origin (each (T,3), world), from its joint rates ``qd``, ``qdd`` (T,6) and the
         base's angular velocity, angular acceleration and origin acceleration (world)."""
-        Rs, ps, axes = frames = self._leg_frames(q_all)[k]
-        origins, coms = self._body_coms(k, frames)
+        frames = self._leg_frames(q_all)[k]
+        origins, coms, w = self._body_coms(k, frames)
         p = q_all[:, None, :3]
-        w = np.stack(axes[1:], axis=1)
         w_qd = w * qd[:, :, None]
         om = omega[:, None] + np.cumsum(w_qd, axis=1)  # body angular velocities
         om_parent = np.concatenate([omega[:, None], om[:, :-1]], axis=1)
@@ -512,7 +518,7 @@ class _Kinematics:
         r = coms - origins
         acc = acc_origin + cross(al, r) + cross(om, cross(om, r))
         m = self.body_mass[k]
-        R = np.stack(Rs[1:], axis=1)
+        R = np.stack(frames[0][1:], axis=1)
         om_b, al_b = np.einsum("tjba,tjb->tja", R, om), np.einsum("tjba,tjb->tja", R, al)
         I = self.body_inertia[k]
         spin = (np.einsum("jab,tjb->tja", I, al_b, optimize=True)  # d/dt(I w), body axes
