@@ -100,7 +100,12 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
                    foot_length: float, foot_width: float) -> list[np.ndarray]:
     """:func:`signed_margin` of several (T,2) point sets on the same feet: the polygons and their
     edge normals are built once."""
-    V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    return _margins(points_xy, *_contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length,
+                                                foot_width))
+
+
+def _margins(points_xy: list, V: np.ndarray, flight: np.ndarray) -> list[np.ndarray]:
+    """signed_margins from the contact points and flight mask of _contact_points."""
     _, K, _ = V.shape
     i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
     e = V[:, j] - V[:, i]  # (T, P, 2)
@@ -110,7 +115,6 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
     n = n / np.where(ln > 1e-9, ln, 1.0)
     n = np.concatenate([n, -n], axis=1)
     n_ok = np.concatenate([edge_ok, edge_ok], axis=1)
-    Vt = np.swapaxes(V, 1, 2)
     out = []
     for points in points_xy:
         p = np.asarray(points, float).reshape(-1, 2)
@@ -120,8 +124,9 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
         d = d / np.where(ld > 1e-12, ld, 1.0)
         dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
         ok = np.concatenate([n_ok, d_ok], axis=1)
-        # support function h_K(n), the max taken along the middle axis (numpy reduces a short last axis slowly)
-        h = np.swapaxes(dirs @ Vt, 1, 2).copy().max(axis=1)
+        # support function h_K(n): vertices x directions (T, K, D), the max over the middle axis
+        # (numpy reduces a short last axis several times slower)
+        h = (V @ np.swapaxes(dirs, 1, 2)).max(axis=1)
         val = h - (dirs @ p[:, :, None])[:, :, 0]
         val = np.where(ok, val, np.inf)
         margin = val.min(axis=1)
@@ -138,11 +143,11 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
     towards the polygon's centroid until it is ``margin_m`` inside (at most to the centroid).
     Flight frames and frames already inside keep their points."""
     p = np.array(points_xy, float).reshape(-1, 2)
-    margin = signed_margin(p, left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    margin = _margins([p], V, flight)[0]
     moved = np.isfinite(margin) & np.isfinite(p).all(axis=1) & (margin < margin_m)
     if not moved.any():
         return p, moved
-    V, _ = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
     for t in np.flatnonzero(moved):
         hull = convex_hull(V[t])
         centroid = hull.mean(axis=0)
