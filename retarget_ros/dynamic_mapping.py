@@ -158,6 +158,7 @@ from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
+from .rowwise import row_max_abs, row_norm, row_sq_sum
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
@@ -415,13 +416,16 @@ class _Kinematics:
             self.fixed_q = np.setdiff1d(np.arange(self.model.nq), self.moving_q)
         self._rest = None  # what the batched evaluation takes from the last pinocchio pass (_remember_rest)
         self._frames = None  # (pelvis xy and legs, both legs' world joint frames) of the last batched pass
+        self._base_cols_of = None  # the _rest whose base columns Jc and Jf hold (batched passes write only the legs')
+        self._bodies = [None, None]  # per leg (joint frames, _body_coms of them)
 
     def evaluate(self, q_all: np.ndarray) -> None:
         if self._batched_for(q_all):
+            self._set_base_columns()
             moment = self._rest.moment + self._leg_pass(q_all, 0) + self._leg_pass(q_all, 1)
             self.com[:] = q_all[:, :3] + moment / self.mass
-            self.Jc[:, :, :3] = self._rest.base_R  # every body moves with the base
             return
+        self._base_cols_of = None  # pinocchio overwrites every column
         model, data, cols = self.model, self.data, self.cols
         fl, fr = self.fids
         jcj, ufp, jcom, gfj = pin.computeJointJacobians, pin.updateFramePlacement, pin.jacobianCenterOfMass, pin.getFrameJacobian
@@ -479,31 +483,46 @@ class _Kinematics:
         self._frames = (moving.copy(), frames)
         return frames
 
-    def _body_coms(self, k: int, frames: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """Joint origins and body CoMs (T,6,3) of leg k in the world."""
-        Rs, ps, _ = frames
+    def _body_coms(self, k: int, frames: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint origins, body CoMs and joint axes (T,6,3) of leg k in the world (read only: kept
+        with ``frames`` for the evaluation and the centroidal pass that share them)."""
+        kept = self._bodies[k]
+        if kept is not None and kept[0] is frames:
+            return kept[1]
+        Rs, ps, axes = frames
         T = len(ps[0])
         coms = [p + (R.reshape(-1, 3) @ lever).reshape(T, 3) for R, p, lever in zip(Rs[1:], ps[1:], self.body_lever[k])]
-        return np.stack(ps[1:], axis=1), np.stack(coms, axis=1)
+        out = np.stack(ps[1:], axis=1), np.stack(coms, axis=1), np.stack(axes[1:], axis=1)
+        self._bodies[k] = (frames, out)
+        return out
+
+    def _set_base_columns(self) -> None:
+        """The columns of Jc and Jf that the legs do not change, once per _rest: every body moves
+        with the base, whose linear velocity is in the base frame; a sole does not move with the
+        other leg."""
+        if self._base_cols_of is self._rest:
+            return
+        self.Jc[:, :, :3] = self._rest.base_R
+        self.Jf[:] = 0.0
+        self.Jf[:, :, :3, :3] = self._rest.base_R
+        self._base_cols_of = self._rest
 
     def _leg_pass(self, q_all: np.ndarray, k: int) -> np.ndarray:
-        """Leg k for all frames: its sole pose, sole and CoM Jacobians (into the arrays) and hip
-        position; returns its mass moment about the pelvis origin (T,3), world axes."""
+        """Leg k for all frames: its sole pose, sole and CoM Jacobians (into the arrays; the base
+        columns are _set_base_columns') and hip position; returns its mass moment about the pelvis
+        origin (T,3), world axes."""
         bc, c = self.legs[k], self.leg_c[k]
         frames = self._leg_frames(q_all)[k]
-        Rs, ps, axes = frames
+        Rs, ps, _ = frames
         self.foot_pos[k], self.foot_R[k] = bc.frame_pose("sole", Rs, ps)
         self.hip_pos[k] = bc.frame_pose("hip", Rs, ps)[0]
-        Jf = self.Jf[k]
-        Jf[:] = 0.0
-        Jf[:, :3, :3] = self._rest.base_R  # the free-flyer's linear velocity is in the base frame
-        Jf[:, :, c] = bc.frame_jacobian("sole", frames, self.foot_pos[k])
-        origins, coms = self._body_coms(k, frames)
+        bc.frame_jacobian("sole", frames, self.foot_pos[k], out=self.Jf[k][:, :, c])
+        origins, coms, w = self._body_coms(k, frames)
         m = self.body_mass[k]
         moment_below = np.cumsum((m[:, None] * coms)[:, ::-1], axis=1)[:, ::-1]  # of the bodies from joint j down
         mass_below = np.cumsum(m[::-1])[::-1]
         # joint j moves the bodies from j down: dc/dq_j = sum_i m_i w_j x (c_i - p_j) / M
-        Jcom = cross(np.stack(axes[1:], axis=1), moment_below - mass_below[:, None] * origins) / self.mass
+        Jcom = cross(w, moment_below - mass_below[:, None] * origins) / self.mass
         self.Jc[:, :, c] = np.swapaxes(Jcom, 1, 2)
         return self._leg_moment(k, coms, q_all)
 
@@ -517,10 +536,9 @@ class _Kinematics:
         """Leg k's mass moment about the pelvis origin, momentum rate (m c'') and moment rate about
         the pelvis origin (each (T,3), world), from its joint rates ``qd``, ``qdd`` (T,6) and the
         base's angular velocity, angular acceleration and origin acceleration (world)."""
-        Rs, ps, axes = frames = self._leg_frames(q_all)[k]
-        origins, coms = self._body_coms(k, frames)
+        frames = self._leg_frames(q_all)[k]
+        origins, coms, w = self._body_coms(k, frames)
         p = q_all[:, None, :3]
-        w = np.stack(axes[1:], axis=1)
         w_qd = w * qd[:, :, None]
         om = omega[:, None] + np.cumsum(w_qd, axis=1)  # body angular velocities
         om_parent = np.concatenate([omega[:, None], om[:, :-1]], axis=1)
@@ -533,7 +551,7 @@ class _Kinematics:
         r = coms - origins
         acc = acc_origin + cross(al, r) + cross(om, cross(om, r))
         m = self.body_mass[k]
-        R = np.stack(Rs[1:], axis=1)
+        R = np.stack(frames[0][1:], axis=1)
         om_b, al_b = np.einsum("tjba,tjb->tja", R, om), np.einsum("tjba,tjb->tja", R, al)
         I = self.body_inertia[k]
         spin = (np.einsum("jab,tjb->tja", I, al_b, optimize=True)  # d/dt(I w), body axes
@@ -598,7 +616,9 @@ class _Kinematics:
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
     """Solve J X = B per frame (T,6,6)\\(T,6,k) with a Tikhonov term (damping = lambda^2, scalar or (T,))."""
     Jt = np.swapaxes(J, 1, 2)
-    H = Jt @ J + np.asarray(damping, float).reshape(-1, 1, 1) * np.eye(J.shape[2])
+    H = Jt @ J
+    diag = np.einsum("tii->ti", H)  # a writable view: the damping added in place, no (T,n,n) temporaries
+    diag += np.asarray(damping, float).reshape(-1, 1)
     return np.linalg.solve(H, Jt @ B)
 
 
@@ -629,7 +649,7 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
     for k in range(2):
         Jl = kin.Jf[k][:, :, leg_c[k]] * free[k][:, None, :]  # (T,6,6) sole w.r.t. its free leg joints
         Jlb = kin.Jf[k][:, :, :3] @ base_xy_to_local  # (T,6,2) sole w.r.t. pelvis xy
-        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
                            max(opt.damping, 1e-12) + 1e-3 * e2)
         # a riding leg follows (1 - riding) of the step and corrects that much of its sole error
@@ -655,7 +675,7 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         H += opt.foot_priority * (Rt @ R)
         g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
     d = np.linalg.solve(H, g[:, :, None])[:, :, 0]
-    nd = np.linalg.norm(d, axis=1)
+    nd = row_norm(d)
     d *= np.minimum(1.0, opt.max_step_m / np.maximum(nd, 1e-300))[:, None]
     return A, W, d
 
@@ -672,14 +692,14 @@ def _reach_project(kin, d, target_pos, target_R, opt, riding=None):
         dz = kin.hip_pos[k][:, 2] - ankle[:, 2]
         r = np.sqrt(np.maximum((opt.reach_fraction * kin.reach[k]) ** 2 - dz**2, 0.0))
         centres.append(c)
-        r = np.maximum(r, np.linalg.norm(c, axis=1))
+        r = np.maximum(r, row_norm(c))
         radii.append(r if riding is None else np.where(riding[k] > 0, np.inf, r))
     for _ in range(4):  # alternating projections onto the two discs
         for c, r in zip(centres, radii):
             v = d - c
-            nv = np.linalg.norm(v, axis=1)
+            nv = row_norm(v)
             d = c + v * np.minimum(1.0, r / np.maximum(nv, 1e-300))[:, None]
-    return d, np.linalg.norm(d - d_free, axis=1) > 1e-9
+    return d, row_norm(d - d_free) > 1e-9
 
 
 def _swing_riding(support: np.ndarray, rate_hz: float, ramp_s: float) -> list[np.ndarray]:
@@ -763,7 +783,7 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
             for k in range(2):
                 A[k][rows], W[k][rows] = A_r[k], W_r[k]
             dq = _leg_joint_steps(A, W, d, free)
-    big = np.maximum(np.abs(dq[0]).max(axis=1), np.abs(dq[1]).max(axis=1))
+    big = np.maximum(row_max_abs(dq[0]), row_max_abs(dq[1]))
     sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
     if opt.clamp_joint_limits:
         # step until the first free joint reaches its limit (it is locked in the next iteration)
@@ -802,7 +822,7 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, rid
         lo_k, hi_k = lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6]
         qk = q[:, leg_q[k]]
         Jl = kin.Jf[k][:, :, leg_c[k]]
-        e2 = np.sum(err[k][:, :3] ** 2, axis=1) + 0.01 * np.sum(err[k][:, 3:] ** 2, axis=1)
+        e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         free = np.ones((q.shape[0], 6))
         for _ in range(2):
             dq = _batched_lstsq(wt[None, :, None] * Jl * free[:, None, :], (wt * err[k])[:, :, None],
@@ -813,7 +833,7 @@ def _legs_only_step(kin, q, target_pos, target_R, leg_q, leg_c, lo, hi, opt, rid
             free = free * (1.0 - push)
         if riding is not None:
             dq = dq * (1.0 - riding[k])[:, None]
-        big = np.abs(dq).max(axis=1)
+        big = row_max_abs(dq)
         sc = np.minimum(1.0, opt.max_joint_step_rad / np.maximum(big, 1e-300))
         q[:, leg_q[k]] = np.clip(qk + sc[:, None] * dq, lo_k, hi_k)
 
@@ -1029,7 +1049,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                     sol = solve_com(p_in, kin.com[:, 2], rate, com_z_ddot=zdd, padding_s=opt.padding_s, g=opt.gravity,
                                     start_xy=pins[0], end_xy=pins[1])
                     com_des = sol.com
-                    unreached.append(int(np.sum(np.linalg.norm(kin.com[:, :2] - com_des[:, :2], axis=1) > UNREACHED_M)))
+                    unreached.append(int(np.sum(row_norm(kin.com[:, :2] - com_des[:, :2]) > UNREACHED_M)))
                     if give_up is not None and it == give_up[0] and min(unreached[1:]) > give_up[1]:
                         return None
                 t2 = time.perf_counter()
@@ -1037,7 +1057,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 ride_pos = _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt)
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, ride_pos, target_R, base_xy_to_local, leg_q,
                                                           leg_c, all_leg_q, lo, hi, opt, riding)
-                nd = np.linalg.norm(d, axis=1)
+                nd = row_norm(d)
                 reach_limited = int(reach_mask.sum())
                 step_sum += nd
                 step_max = max(step_max, float(np.percentile(nd, 95)))
@@ -1068,7 +1088,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
                 timings["multibody_zmp"] += time.perf_counter() - t0
                 # frames where the pendulum CoM is met (not limited by reach): there the remaining
                 # error is the pendulum-model error the feedback is meant to remove
-                com_ok = np.linalg.norm(c_[:, :2] - com_des[:, :2], axis=1) < 2e-3
+                com_ok = row_norm(c_[:, :2] - com_des[:, :2]) < 2e-3
                 ok = np.isfinite(p_mb).all(axis=1) & (np.asarray(motion.support) != FLIGHT) & com_ok & ~reach_mask
                 e = p_des - p_mb
                 ne = np.linalg.norm(e, axis=1, keepdims=True)

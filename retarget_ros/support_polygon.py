@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .footprint import DOUBLE, FLIGHT, LEFT, RIGHT
+from .rowwise import row_norm
 
 _PAIRS = np.triu_indices(8, 1)
 
@@ -99,27 +100,33 @@ def signed_margins(points_xy: list, left_pos, left_quat, right_pos, right_quat, 
                    foot_length: float, foot_width: float) -> list[np.ndarray]:
     """:func:`signed_margin` of several (T,2) point sets on the same feet: the polygons and their
     edge normals are built once."""
-    V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    return _margins(points_xy, *_contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length,
+                                                foot_width))
+
+
+def _margins(points_xy: list, V: np.ndarray, flight: np.ndarray) -> list[np.ndarray]:
+    """signed_margins from the contact points and flight mask of _contact_points."""
     _, K, _ = V.shape
     i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
     e = V[:, j] - V[:, i]  # (T, P, 2)
     n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
-    ln = np.linalg.norm(n, axis=-1, keepdims=True)
+    ln = row_norm(n)[..., None]
     edge_ok = ln[..., 0] > 1e-9
     n = n / np.where(ln > 1e-9, ln, 1.0)
     n = np.concatenate([n, -n], axis=1)
     n_ok = np.concatenate([edge_ok, edge_ok], axis=1)
-    Vt = np.swapaxes(V, 1, 2)
     out = []
     for points in points_xy:
         p = np.asarray(points, float).reshape(-1, 2)
         d = p[:, None, :] - V  # vertex -> point directions
-        ld = np.linalg.norm(d, axis=-1, keepdims=True)
+        ld = row_norm(d)[..., None]
         d_ok = ld[..., 0] > 1e-12
         d = d / np.where(ld > 1e-12, ld, 1.0)
         dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
         ok = np.concatenate([n_ok, d_ok], axis=1)
-        h = (dirs @ Vt).max(axis=2)  # support function h_K(n)
+        # support function h_K(n): vertices x directions (T, K, D), the max over the middle axis
+        # (numpy reduces a short last axis several times slower)
+        h = (V @ np.swapaxes(dirs, 1, 2)).max(axis=1)
         val = h - (dirs @ p[:, :, None])[:, :, 0]
         val = np.where(ok, val, np.inf)
         margin = val.min(axis=1)
@@ -136,11 +143,11 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
     towards the polygon's centroid until it is ``margin_m`` inside (at most to the centroid).
     Flight frames and frames already inside keep their points."""
     p = np.array(points_xy, float).reshape(-1, 2)
-    margin = signed_margin(p, left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    V, flight = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
+    margin = _margins([p], V, flight)[0]
     moved = np.isfinite(margin) & np.isfinite(p).all(axis=1) & (margin < margin_m)
     if not moved.any():
         return p, moved
-    V, _ = _contact_points(left_pos, left_quat, right_pos, right_quat, support, foot_length, foot_width)
     for t in np.flatnonzero(moved):
         hull = convex_hull(V[t])
         centroid = hull.mean(axis=0)
@@ -158,23 +165,22 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
         # then towards the centroid, the least way that meets the margin (bisection: the margin
         # is concave along a line through a convex polygon); at most to the centroid
         to_c = centroid - q
-        if _hull_margin(centroid, hull) <= margin_m:
+        normals = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+        if _hull_margin(centroid, a, normals) <= margin_m:
             p[t] = centroid
             continue
         lo, hi = 0.0, 1.0
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, hull) >= margin_m else (mid, hi)
+            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, a, normals) >= margin_m else (mid, hi)
         p[t] = q + hi * to_c
     return p, moved
 
 
-def _hull_margin(p: np.ndarray, hull: np.ndarray) -> float:
-    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)."""
-    a, b = hull, np.roll(hull, -1, axis=0)
-    e = b - a
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
-    return float(np.min(np.einsum("ij,ij->i", n, p[None] - a)))
+def _hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> float:
+    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)
+    given by its vertices (k, 2) and the inward unit normals (k, 2) of the edges from each."""
+    return float(np.min(np.einsum("ij,ij->i", normals, p[None] - vertices)))
 
 
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:

@@ -137,8 +137,10 @@ def test_moving_start_is_pinned_in_the_dynamic_mapping():
     motion = synthetic_sway_motion(g1, duration_s=3.0, rate_hz=RATE, amplitude=0.03, ramp_s=0.0)
     # the desired ZMP as the clip has it (the end frames' cart-table ZMP far outside the feet is
     # not pulled inside the support), so the comparison shows the pinning alone
-    pinned = map_dynamic(motion, g1, DynamicOptions(desired_zmp_inside_margin_m=None))
-    steady = map_dynamic(motion, g1, DynamicOptions(pin_moving_ends=False, desired_zmp_inside_margin_m=None))
+    # one pass: the second pass (a plan below 99 % inside) would rescue the steady one to 99.3 %
+    one_pass = dict(desired_zmp_inside_margin_m=None, second_pass_below=None)
+    pinned = map_dynamic(motion, g1, DynamicOptions(**one_pass))
+    steady = map_dynamic(motion, g1, DynamicOptions(pin_moving_ends=False, **one_pass))
     print(pinned.summary(), "|", steady.summary())
     assert any("starts in motion" in m for m in pinned.messages)
     assert not any("in motion" in m for m in steady.messages)
