@@ -851,7 +851,8 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
     again from that motion; a round is kept only if it leaves fewer frames unreached. A round
     clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
-    there (module doc)."""
+    there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
+    (module doc); the result says which run it is (its last message)."""
     opt = options or DynamicOptions()
     res = _map_with_reach_relief(motion, robot, opt)
     if (opt.second_pass_below is not None and res.status != "diverged"
