@@ -1,6 +1,6 @@
-"""Per-clip presets (config/presets/NAME.yaml): kinematic options and balance gains that suit one
-kind of clip but cost others (the walk preset: gait clips), selected per clip instead of changing
-the global defaults. A preset holds ``lower_body`` (LowerBodyOptions fields), ``dynamic``
+"""Per-clip presets (config/presets/NAME.yaml): mapping options and balance gains that suit one kind
+of clip but cost others (the walk preset: gait clips), selected per clip instead of changing the
+global defaults. A preset holds ``lower_body`` (LowerBodyOptions fields), ``dynamic``
 (DynamicOptions fields) and ``balance`` (merged over config/controllers/default.yaml) under
 ``/**: ros__parameters``."""
 

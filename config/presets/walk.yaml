@@ -1,4 +1,4 @@
-# Walk preset (issue 7): kinematic options and controller switches for gait clips (FunctionalWalk),
+# Walk preset (issue 7): mapping options and controller switches for gait clips (FunctionalWalk),
 # selected per clip (`retarget-ros convert --preset walk`, PipelineOptions(preset="walk")) because
 # they cost the dances. Fall times of FunctionalWalk (3.65 s), controllers on, median over control
 # rates 200/250/333 Hz (the walk is chaotic: single runs move by +-0.5 s):

@@ -28,7 +28,7 @@ class DynamicMappingService(Node):
         self.declare_parameter("padding_s", 3.0)
         self.declare_parameter("epsilon_m", 1e-4)
         self.declare_parameter("max_iterations", 20)
-        self.declare_parameter("preset", "")  # config/presets/NAME.yaml: its dynamic options under this server's
+        self.declare_parameter("preset", "")  # config/presets/NAME.yaml: its dynamic options as this server's defaults (the parameters above and a request's fields still win)
         preset = self.get_parameter("preset").value
         self.base_options = load_preset(preset).dynamic_options() if preset else DynamicOptions()
         self.robot = RobotModel.load(self.get_parameter("robot").value)
