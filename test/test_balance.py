@@ -391,6 +391,8 @@ def test_walk_preset_loads_and_applies():
     p = load_preset("walk")
     k = p.kinematic_options()
     assert k.lower.heel_rise_s == 0.15 and k.lower.swing_lift_sunk_soles and k.lower.swing_clearance_m == 0.08
+    from retarget_ros.lower_body import LowerBodyOptions
+    assert k.lower.max_step_forward == 0.5 < LowerBodyOptions().max_step_forward
     assert p.balance["enabled"]["swing_guard"] is True
     assert p.balance["pelvis_zmp"]["zmp_ramp_s"] > 0 and p.balance["foot_impedance"]["rotational"] is True
     assert default_gains()["pelvis_zmp"]["zmp_ramp_s"] == 0.0  # off outside the preset

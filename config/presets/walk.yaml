@@ -33,6 +33,13 @@
       heel_rise_s: 0.15
       swing_lift_sunk_soles: true
       swing_clearance_m: 0.08
+      # shorter strides than the scaled actor's (a footprint at most 0.5 leg length ahead of the
+      # other, default 0.9): on flat feet the trailing knee straightened at the end of each stance
+      # and reversed at lift-off. Median fall time over 200/225/250/285/333 Hz G1 2.46 -> 3.16 s
+      # (one rate no fall), Talos 3.06 -> 3.11 s (every rate >= 2.98 s); planned inside G1 89.3 ->
+      # 96.7 %, Talos 97.8 -> 97.3 %; pelvis RMS to the scaled actor G1 66 -> 89 mm (0.4: G1 3.39 s,
+      # Talos 3.03 s over 200/250/333 Hz; 0.7: G1 1.81 s, Talos 2.48 s)
+      max_step_forward: 0.5
     dynamic:              # retarget_ros.dynamic_mapping.DynamicOptions fields
       # the strong-feedback second pass plans FunctionalWalk better (multibody ZMP inside G1 89.3 ->
       # 95.1 %, Talos 97.8 -> 99.7 %, with this preset) but the walk performs worse with it: median fall
