@@ -487,3 +487,45 @@ def test_odometry_pelvis_estimate_sees_a_foot_that_landed_off_its_footprint(g1, 
         assert np.allclose(e0[:2], true[:2], atol=0.01)
     assert np.allclose(est["odometry"][:2], true[:2], atol=0.01)
     assert abs(est["kinematic"][1] - true[1] - 0.05) < 0.01
+
+
+def test_step_adjust_places_the_swing_foot_at_the_capture_error():
+    """In a planned single support the swing foot's offset ramps from its lift-off offset to the
+    stance foot's offset plus the (lateral, clamped) capture-point error, is held from
+    ``freeze_after`` on and kept through its stance; a support change restarts the rate."""
+    from retarget_ros.balance.step_adjust import StepAdjust, swing_progress
+
+    support = np.array([DOUBLE] * 5 + [LEFT] * 10 + [DOUBLE] * 5)
+    prog = swing_progress(support)
+    assert np.all(np.isnan(prog["left"])) and np.isnan(prog["right"][:5]).all()
+    assert 0 < prog["right"][5] < prog["right"][14] < 1
+    sa = StepAdjust(gain=1.0, max_shift=0.05, lateral_only=True, ramp=0.5, freeze_after=0.8)
+    omega, dt = 4.0, 0.01
+    seen = []
+    for i, code in enumerate(support):
+        # the pelvis 30 mm left of (+y) and 20 mm ahead of its plan, at rest relative to it
+        sa.update(dt, code, {f: prog[f][i] for f in ("left", "right")}, [0.02, 0.03], [0.0, 0.0], [0.0, 0.0], omega, 0.0)
+        seen.append(sa.offset["right"].copy())
+    seen = np.array(seen)
+    assert np.allclose(seen[:5], 0.0)  # double support: no step to adjust
+    assert np.all(np.diff(seen[5:12, 1]) >= -1e-12) and seen[11, 1] > seen[6, 1]  # ramps in
+    assert np.allclose(seen[-1], [0.0, 0.03], atol=1e-9)  # lateral only, the capture error's y
+    assert np.allclose(seen[-6:], seen[-1])  # held from freeze_after and through the stance
+    assert np.allclose(sa.offset["left"], 0.0)  # the stance foot keeps its own
+    # clamped to max_shift
+    sa2 = StepAdjust(max_shift=0.05, lateral_only=False, ramp=0.01)
+    sa2.update(dt, LEFT, {"left": np.nan, "right": 0.5}, [0.3, 0.4], [0.0, 0.0], [0.0, 0.0], omega, 0.0)
+    assert np.linalg.norm(sa2.offset["right"]) == pytest.approx(0.05)
+    # the support's offset in a double support: blended along the soles by the desired ZMP
+    sa2.offset = {"left": np.array([0.0, 0.0]), "right": np.array([0.0, 0.04])}
+    mid = sa2.body_offset(np.array([0.5, 0.0]), np.array([0.0, 0.1, 0.0]), np.array([1.0, -0.1, 0.0]))
+    assert np.allclose(mid, [0.0, 0.02])
+
+
+def test_step_adjust_is_an_extension_off_by_default_and_on_in_the_walk_preset():
+    from retarget_ros.balance import EXTENSIONS
+    from retarget_ros.presets import load_preset
+
+    assert "step_adjust" in EXTENSIONS and default_gains()["enabled"]["step_adjust"] is False
+    p = load_preset("walk")
+    assert p.balance["enabled"]["step_adjust"] is True and p.balance["pelvis_source"] == "odometry"

@@ -9,6 +9,7 @@
         orientation: true
         foot_impedance: true
         swing_guard: false      # not in the paper, see swing_guard below
+        step_adjust: false      # not in the paper, see step_adjust below
       # Eq. 13: u = qdot_d - zmp_sign * kp * (p_d - p) + kq * (q_d - q), integrated into a pelvis
       # xy offset. zmp_sign +1 = the paper's sign: stable for kq > kp (cart-table model), best
       # dynamic behaviour in MuJoCo; -1 removes static ZMP offsets but only with slow gains
@@ -55,6 +56,13 @@
       # Swing-foot height guard (not in the paper; retarget_ros/balance/swing_guard.py): the swing
       # target is raised by the integrated shortfall of the measured (IMU + encoders, stance sole's
       # lowest corner on the floor) vs the planned lowest-corner height of the swing sole.
+      step_adjust:              # capture-point foot placement (balance/step_adjust.py)
+        gain: 1.0
+        max_shift: 0.08         # m
+        lateral_only: true
+        ramp: 0.5               # of the swing over which the shift ramps in
+        velocity_filter_tau: 0.05   # s
+        freeze_after: 0.8       # the shift is held from this far into the swing (landing approach)
       swing_guard:
         max_raise: 0.05         # m
         filter_tau: 0.02        # s: raise rate = shortfall / filter_tau

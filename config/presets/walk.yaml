@@ -47,8 +47,17 @@
       # planned knee-reversal spikes are not what a PD-tracked knee does)
       second_pass_below: null
     balance:              # merged over config/controllers/default.yaml
+      # legged odometry for the pelvis estimate, and capture-point foot placement
+      # (balance/step_adjust.py): with the pelvis estimated from the planned footholds the G1
+      # drifted sideways on its 5 cm sole edge and fell at 2.9-3.5 s; with the simulator's true
+      # pelvis it walked to the end at every rate (a diagnostic, not a sensor). With these two the
+      # G1 walks FunctionalWalk to the end at all 10 control rates measured (200, 210, 225, 240,
+      # 250, 270, 285, 300, 333, 400 Hz; measured ZMP inside 80-86 %); odometry alone: 8 of 10,
+      # falls at 3.58 / 3.62 s. Talos: median fall 3.11 -> 3.08 s (200-333 Hz; one rate no fall).
+      pelvis_source: odometry
       enabled:
         swing_guard: true
+        step_adjust: true
       pelvis_zmp:
         zmp_ramp_s: 0.25    # s, ZMP term ramp-in after the (moving) start
       foot_impedance:

@@ -12,6 +12,9 @@ pass it to ``SimRobot.step``; without it a PD with damping kv lags the clip by a
 * orientation PI (Eq. 14) replaces the pelvis roll/pitch target, see :mod:`.orientation_pi`;
 * foot impedance shifts each foot target up/down (and optionally rolls/pitches it),
   see :mod:`.foot_impedance`;
+* extensions, not in the paper, off by default: the swing-sole height guard (:mod:`.swing_guard`)
+  and capture-point foot placement (:mod:`.step_adjust`: the swing foot steps where the robot
+  falls, and the plan continues from where the feet landed; the walk preset turns both on);
 * the corrected pelvis and foot targets become leg joint angles through
   :func:`retarget_ros.lower_body.leg_ik` (warm-started from the last command, few iterations);
   the upper body (and every non-leg joint) comes from the motion.
@@ -53,12 +56,13 @@ from .orientation_pi import (
     rpy_to_matrix,
 )
 from .pelvis_zmp import PelvisZmpController
+from .step_adjust import StepAdjust, swing_progress
 from .swing_guard import SwingGuard
 
 FEET = ("left", "right")
 GRAVITY = 9.81
 CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")  # the paper's (default on)
-EXTENSIONS = ("swing_guard",)  # not in the paper (default off)
+EXTENSIONS = ("swing_guard", "step_adjust")  # not in the paper (default off)
 
 
 def _default_gain_path():
@@ -154,6 +158,8 @@ class BalanceController:
         self.orientation = OrientationPI(**g["orientation"])
         self.foot_impedance = FootImpedance(**g["foot_impedance"])
         self.swing_guard = SwingGuard(**g["swing_guard"])
+        self.step_adjust = StepAdjust(**g["step_adjust"])
+        self._swing_progress = swing_progress(self._sup)
         self.ik_iterations = int(g["ik_iterations"])
         self.pelvis_source = str(g["pelvis_source"])
         self.contact_threshold = max(float(g["contact_threshold_N"]), 0.02 * self.weight)
@@ -167,6 +173,7 @@ class BalanceController:
         self.orientation.reset()
         self.foot_impedance.reset()
         self.swing_guard.reset()
+        self.step_adjust.reset()
         self._t_last: float | None = None
         self._q_leg = {f: self._qj[0, self.leg_idx[f]].copy() for f in FEET}
         self._hulls: dict = {}
@@ -319,6 +326,13 @@ class BalanceController:
         if self._t_first is None:
             self._t_first = t
         des = self.desired(t)
+        if self.enabled["step_adjust"]:
+            # the plan continued from where the feet are (see .step_adjust)
+            ob = self.step_adjust.body_offset(des.zmp, des.foot_position["left"], des.foot_position["right"])
+            for f in FEET:
+                des.foot_position[f][:2] += self.step_adjust.offset[f]
+            des.pelvis_position[:2] += ob
+            des.zmp = des.zmp + ob
         q_cmd = des.q_joints.copy()
         forces = {}
         torques = {}
@@ -335,6 +349,11 @@ class BalanceController:
         dbg["pelvis_desired"] = des.pelvis_position.copy()
         dbg["pelvis_measured"] = np.asarray(pelvis_meas, float).copy()
         dbg["pelvis_error"] = des.pelvis_position - pelvis_meas
+        if self.enabled["step_adjust"] and des.support != FLIGHT:
+            self.step_adjust.update(dt, des.support, {f: self._swing_progress[f][des.frame] for f in FEET},
+                                    pelvis_meas[:2], des.pelvis_position[:2], des.pelvis_velocity[:2],
+                                    self.pelvis_zmp.omega, float(matrix_to_rpy(_R(des.pelvis_quat))[2]))
+            dbg["step_adjust"] = dict(self.step_adjust.last)
 
         pel_cmd = des.pelvis_position.copy()
         if self.enabled["pelvis_zmp"] and des.support != FLIGHT:
