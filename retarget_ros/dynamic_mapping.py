@@ -947,6 +947,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     the start of iterations 2..k is still above count (a reach relief trial that is clearly worse)."""
     if opt.zmp_method not in ZMP_METHODS:
         raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
+    if opt.feedback_accept not in ("rms", "inside"):
+        raise InputError(f"unknown feedback_accept '{opt.feedback_accept}' (known: rms, inside)")
     timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
                                  "multibody_zmp": 0.0, "metrics": 0.0}
     t_start = time.perf_counter()

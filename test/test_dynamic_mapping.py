@@ -384,6 +384,8 @@ def test_validation_errors(g1):
 
     with pytest.raises(InputError, match="zmp_method"):
         map_dynamic(base, g1, DynamicOptions(zmp_method="magic"))
+    with pytest.raises(InputError, match="feedback_accept 'inner'"):
+        map_dynamic(base, g1, DynamicOptions(feedback_accept="inner"))
 
 
 # ---------------------------------------------------------------- real data (printed figures)
