@@ -59,7 +59,7 @@
       step_adjust:              # capture-point foot placement (balance/step_adjust.py)
         gain: 1.0
         max_shift: 0.08         # m
-        lateral_only: true
+        lateral_only: false     # true: the lateral part only (walk preset, G1: measured ZMP inside 80 % against 90 %)
         ramp: 0.5               # of the swing over which the shift ramps in
         velocity_filter_tau: 0.05   # s
         freeze_after: 0.8       # the shift is held from this far into the swing (landing approach)

@@ -52,8 +52,10 @@
       # drifted sideways on its 5 cm sole edge and fell at 2.9-3.5 s; with the simulator's true
       # pelvis it walked to the end at every rate (a diagnostic, not a sensor). With these two the
       # G1 walks FunctionalWalk to the end at all 10 control rates measured (200, 210, 225, 240,
-      # 250, 270, 285, 300, 333, 400 Hz; measured ZMP inside 80-86 %); odometry alone: 8 of 10,
-      # falls at 3.58 / 3.62 s. Talos: median fall 3.11 -> 3.08 s (200-333 Hz; one rate no fall).
+      # 250, 270, 285, 300, 333, 400 Hz; measured ZMP inside 90-93 %); odometry alone: 8 of 10,
+      # falls at 3.58 / 3.62 s. Talos: no fall at 3 of 5 rates (250, 285, 333 Hz; falls at 2.88 and
+      # 3.04 s), was none (median fall 3.11 s). Lateral-only steps: G1 10 of 10 at 80-86 % inside,
+      # Talos 1 of 5.
       pelvis_source: odometry
       enabled:
         swing_guard: true

@@ -8,7 +8,9 @@ the swing foot's target is shifted by the capture-point error
 
 (``p``: the estimated pelvis position, ``v`` its low-passed rate, ``_d`` the plan's), scaled by
 ``gain``, limited to ``max_shift`` (m) and, with ``lateral_only``, projected on the pelvis's lateral
-axis; the shift ramps in over the first ``ramp`` of the swing (smoothstep of the swing's
+axis (measured, walk preset: forward and lateral G1 no fall at 10 of 10 control rates, measured
+ZMP inside 90-93 %, Talos 3 of 5; lateral only G1 10 of 10 at 80-86 %, Talos 1 of 5; gain 0.5
+about the same, 1.5 worse); the shift ramps in over the first ``ramp`` of the swing (smoothstep of the swing's
 progress, from the foot's own offset at lift-off) and is kept when the foot lands. The plan is
 then continued from where the feet are: each foot carries its offset (xy) through its stance, and
 the pelvis and the desired ZMP take the offset of the support, blended between the two feet in a
@@ -39,7 +41,7 @@ def swing_progress(support: np.ndarray) -> dict:
 
 
 class StepAdjust:
-    def __init__(self, gain: float = 1.0, max_shift: float = 0.08, lateral_only: bool = True, ramp: float = 0.5,
+    def __init__(self, gain: float = 1.0, max_shift: float = 0.08, lateral_only: bool = False, ramp: float = 0.5,
                  velocity_filter_tau: float = 0.05, freeze_after: float = 0.8):
         self.gain = float(gain)
         self.max_shift = float(max_shift)
