@@ -61,3 +61,26 @@ def rate_limited_path(desired: np.ndarray, lower: np.ndarray, upper: np.ndarray,
             a, b = max(a, prev - max_step), min(b, prev + max_step)
         out[t] = prev = min(max(d[t], a), b) if a <= b else 0.5 * (a + b)
     return out, empty
+
+
+class RateFilter:
+    """Rate of a sampled signal by differences, first-order low-passed with time constant ``tau``
+    (s; 0: unfiltered). Before two samples it reads ``initial`` (default zeros)."""
+
+    def __init__(self, tau: float):
+        self.tau = float(tau)
+        self.reset()
+
+    def reset(self, initial=None) -> None:
+        self.rate = None if initial is None else np.asarray(initial, float).copy()
+        self._last = None
+
+    def update(self, dt: float, x) -> np.ndarray:
+        x = np.asarray(x, float)
+        if self.rate is None:
+            self.rate = np.zeros_like(x)
+        if self._last is not None and dt > 0:
+            a = dt / (self.tau + dt) if self.tau > 0 else 1.0
+            self.rate = (1 - a) * self.rate + a * (x - self._last) / dt
+        self._last = x.copy()
+        return self.rate

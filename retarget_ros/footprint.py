@@ -18,6 +18,17 @@ DOUBLE = 3
 SUPPORT_NAMES = {FLIGHT: "flight", LEFT: "left", RIGHT: "right", DOUBLE: "double"}
 
 FEET = ("left", "right")
+FOOT_BIT = {"left": LEFT, "right": RIGHT}  # a foot's bit in the support code
+
+
+def other_foot(foot: str) -> str:
+    return "right" if foot == "left" else "left"
+
+
+def single_support(code: int) -> tuple[str, str] | None:
+    """(stance foot, swing foot) of a single-support code; None in double support and flight."""
+    stance = {LEFT: "left", RIGHT: "right"}.get(int(code))
+    return None if stance is None else (stance, other_foot(stance))
 
 
 @dataclass

@@ -38,7 +38,6 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from .errors import InputError
 from .filters import lowpass, orthonormalize
@@ -416,20 +415,7 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
 def sole_poses(robot: RobotModel, motion: RobotMotion) -> tuple[np.ndarray, np.ndarray]:
     """(positions (T, 2, 3), rotations (T, 2, 3, 3)) of the left and right sole centres, from
     whole-body forward kinematics of the motion's joint angles and base (one per frame)."""
-    qf = motion.q_full_all()
-    pos = np.empty((motion.frame_count, 2, 3))
-    rot = np.empty((motion.frame_count, 2, 3, 3))
-    # robot.sole_pose's placements, straight on pinocchio: the joints once a frame and only the
-    # two sole frames (not all frames), on a private Data (the robot's cached kinematics stay)
-    model = robot.model
-    data = model.createData()
-    fids = [robot.sole_frame_ids[foot] for foot in FEET]
-    for t in range(motion.frame_count):
-        pin.forwardKinematics(model, data, qf[t])
-        for k, fid in enumerate(fids):
-            M = pin.updateFramePlacement(model, data, fid)
-            pos[t, k], rot[t, k] = M.translation, M.rotation
-    return pos, rot
+    return robot.sole_poses(motion.q_full_all())
 
 
 def stance_errors(robot: RobotModel, motion: RobotMotion, poses=None) -> tuple[float, float, float]:

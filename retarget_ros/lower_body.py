@@ -1166,18 +1166,26 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
     n_moved = 0
     x = np.zeros(6)
 
-    def world_soles(t0: int, t1: int, q: dict) -> dict:
+    def world_soles(pel_pos: np.ndarray, pel_R: np.ndarray, q: dict) -> dict:
         out = {}
         for f in FEET:
             p, R = batch[f].pose(q[f], "sole")
-            out[f] = (res.pelvis_pos[t0:t1] + np.einsum("tij,tj->ti", res.pelvis_R[t0:t1], p), res.pelvis_R[t0:t1] @ R)
+            out[f] = (pel_pos + np.einsum("tij,tj->ti", pel_R, p), pel_R @ R)
         return out
+
+    def shifted(base: tuple, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pelvis pose ``base`` (pos, R) moved by the offset x (translation, rotation vector)."""
+        return base[0] + x[:3], exp3(x[3:][None])[0] @ base[1]
+
+    def soles_at(base: tuple, x: np.ndarray, q: dict) -> dict:
+        p, R = shifted(base, x)
+        return world_soles(p[None], R[None], q)
 
     # the soles where the planned angles put them (not the targets: where the plan misses a target,
     # the planned pose is what is kept wherever the speeds allow)
-    planned = world_soles(0, T, res.leg_q)
+    planned = world_soles(res.pelvis_pos, res.pelvis_R, res.leg_q)
 
-    def solve(t: int, x0: np.ndarray, seed: dict, box: dict, soft: tuple = ()):
+    def solve(t: int, base: tuple, x0: np.ndarray, seed: dict, box: dict, soft: tuple = ()):
         # a swing leg (and a landing one in ``soft``) takes its planned angles as far as its box
         # lets it (a joint-space rate limit: the swing keeps its shape and lags); the pelvis is
         # left to the stance soles and its pull to the plan
@@ -1185,7 +1193,7 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
         box = {f: box[f] if planted[f] else (np.clip(res.leg_q[f][t:t + 1], *box[f]),) * 2 for f in FEET}
         seed = {f: np.clip(seed[f], *box[f]) for f in FEET}
         weights = {f: np.array([1.0 if planted[f] else 0.0]) for f in FEET}
-        xs, qs = _joint_pelvis_solve(robot, res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1],
+        xs, qs = _joint_pelvis_solve(robot, base[0][None], base[1][None],
                                      {f: (planned[f][0][t:t + 1], planned[f][1][t:t + 1]) for f in FEET}, seed,
                                      weights, SLOWED_PELVIS_WEIGHT, SLOWED_PELVIS_WEIGHT, iters=60, x0=x0[None], q_bounds=box)
         return xs[0], qs
@@ -1204,23 +1212,18 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
         # target pulled the G1 pelvis 5 cm for a frame at the pirouette's one-frame re-footings)
         landing = tuple(f for f in FEET if stance[f][t] and fp_idx[f][t] != fp_idx[f][t - 1])
         seed = {f: np.clip(res.leg_q[f][t:t + 1], *box[f]) for f in FEET}
-        pelvis_t = (res.pelvis_pos[t].copy(), res.pelvis_R[t].copy())
-        x_try, qs = solve(t, x, seed, box)
+        base = (res.pelvis_pos[t].copy(), res.pelvis_R[t].copy())  # the planned pelvis of this frame
+        x_try, qs = solve(t, base, x, seed, box)
         if landing:
-            res.pelvis_pos[t] = pelvis_t[0] + x_try[:3]
-            res.pelvis_R[t] = exp3(x_try[3:][None])[0] @ pelvis_t[1]
-            soles = world_soles(t, t + 1, qs)
-            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
+            soles = soles_at(base, x_try, qs)
             met = all(np.linalg.norm(soles[f][0][0] - planned[f][0][t]) <= REACHED_POS_M for f in landing)
             if met and np.max(np.abs(x_try[:3] - x[:3])) < LANDING_JUMP[0] and np.max(np.abs(x_try[3:] - x[3:])) < LANDING_JUMP[1]:
                 landing = ()
         if landing:
-            x, qs = solve(t, x, seed, box, landing)
+            x, qs = solve(t, base, x, seed, box, landing)
         else:
             x = x_try
-        res.pelvis_pos[t] = pelvis_t[0] + x[:3]
-        res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
-        soles = world_soles(t, t + 1, qs)
+        soles = soles_at(base, x, qs)
         landed_off = [f for f in landing if np.linalg.norm(soles[f][0][0] - planned[f][0][t]) > REACHED_POS_M]
         for f in landed_off:
             i = int(fp_idx[f][t])
@@ -1236,17 +1239,13 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
             moved_fp[f][frames] = True
             n_moved += 1
         if landing:  # again, the landing soles onto their (moved) footprints (flat, on the floor)
-            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
-            x, qs = solve(t, x, qs, box)
-            res.pelvis_pos[t] = pelvis_t[0] + x[:3]
-            res.pelvis_R[t] = exp3(x[3:][None])[0] @ pelvis_t[1]
-            soles = world_soles(t, t + 1, qs)
+            x, qs = solve(t, base, x, qs, box)
         moved = max(float(np.max(np.abs(qs[f][0] - res.leg_q[f][t]))) for f in FEET)
         slowed[t] = moved > 1e-5 or float(np.max(np.abs(x))) > 1e-5
         if not slowed[t]:
-            res.pelvis_pos[t], res.pelvis_R[t] = pelvis_t
             x = np.zeros(6)
             continue
+        res.pelvis_pos[t], res.pelvis_R[t] = shifted(base, x)
         for f in FEET:
             p_t, R_t = _sole_targets(res.pelvis_pos[t:t + 1], res.pelvis_R[t:t + 1], res.foot_pos[f][t:t + 1],
                                      res.foot_R[f][t:t + 1])

@@ -511,6 +511,22 @@ class RobotModel:
         M = self.forward(q).oMf[self.sole_frame_ids[foot]]
         return M.translation.copy(), M.rotation.copy()
 
+    def sole_poses(self, q_all: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (T, 2, 3), rotations (T, 2, 3, 3)) of the left and right sole centres for
+        configurations ``q_all`` (T, nq): sole_pose's placements, the joints once a frame and only
+        the two sole frames, on a private Data (the cached kinematics of ``forward`` stay)."""
+        q_all = np.asarray(q_all, float)
+        pos = np.empty((len(q_all), 2, 3))
+        rot = np.empty((len(q_all), 2, 3, 3))
+        data = self.model.createData()
+        fids = [self.sole_frame_ids[foot] for foot in FEET]
+        for t, q in enumerate(q_all):
+            pin.forwardKinematics(self.model, data, q)
+            for k, fid in enumerate(fids):
+                M = pin.updateFramePlacement(self.model, data, fid)
+                pos[t, k], rot[t, k] = M.translation, M.rotation
+        return pos, rot
+
     def hand_pose(self, q: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
         return self.frame_pose(q, self.hand_point_names[side])
 

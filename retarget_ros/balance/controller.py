@@ -45,7 +45,7 @@ import functools
 import numpy as np
 
 from ..config import merged
-from ..footprint import FLIGHT, LEFT, RIGHT
+from ..footprint import FEET, FLIGHT, FOOT_BIT, other_foot, single_support
 from ..lower_body import leg_ik
 from ..support_polygon import lowest_corner_z, support_polygon
 from .foot_impedance import FootImpedance, desired_normal_forces
@@ -59,7 +59,6 @@ from .pelvis_zmp import PelvisZmpController
 from .step_adjust import StepAdjust, swing_progress
 from .swing_guard import SwingGuard
 
-FEET = ("left", "right")
 GRAVITY = 9.81
 CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")  # the paper's (default on)
 EXTENSIONS = ("swing_guard", "step_adjust")  # not in the paper (default off)
@@ -120,7 +119,7 @@ class BalanceController:
 
     ``gains``: dict like default_gains() (partial dicts merge over the defaults; may contain an
     ``enabled`` map too). ``enabled``: {'pelvis_zmp': bool, 'orientation': bool,
-    'foot_impedance': bool} (default all True) and 'swing_guard' (default False).
+    'foot_impedance': bool} (default all True) and the EXTENSIONS' (default False).
     """
 
     def __init__(self, robot, motion, gains: dict | None = None, enabled: dict | None = None):
@@ -154,7 +153,8 @@ class BalanceController:
         self.pelvis_zmp = PelvisZmpController(**g["pelvis_zmp"])
         com = getattr(motion, "com", None)
         com_height = float(np.mean(com[:, 2])) if com is not None and len(com) == self.T else float(np.mean(self._pel[:, 2]))
-        self.pelvis_zmp.omega = float(np.sqrt(GRAVITY / max(com_height, 0.1)))  # LIPM, for the capture point
+        self.omega = float(np.sqrt(GRAVITY / max(com_height, 0.1)))  # LIPM, for the capture point
+        self.pelvis_zmp.omega = self.omega
         self.orientation = OrientationPI(**g["orientation"])
         self.foot_impedance = FootImpedance(**g["foot_impedance"])
         self.swing_guard = SwingGuard(**g["swing_guard"])
@@ -242,7 +242,7 @@ class BalanceController:
                 if not loaded[f]:
                     anchor[f] = None
             for f in FEET:
-                o = "right" if f == "left" else "left"
+                o = other_foot(f)
                 if loaded[f] and anchor[f] is None:
                     if anchor[o] is not None:
                         anchor[f] = anchor[o] + (p_sole[f] - p_sole[o])[:2]
@@ -296,10 +296,10 @@ class BalanceController:
         """Swing-sole raise (see :mod:`.swing_guard`): in a planned single support with the stance
         foot loaded, the swing sole's lowest corner measured (IMU + encoders, the stance sole's
         lowest corner on the floor) against the planned one (the commanded target before the guard)."""
-        stance = {LEFT: "left", RIGHT: "right"}.get(des.support)
-        swing = None if stance is None else ("right" if stance == "left" else "left")
-        if swing is None or forces[stance] <= self.contact_threshold:
+        feet = single_support(des.support)
+        if feet is None or forces[feet[0]] <= self.contact_threshold:
             return self.swing_guard.update(dt, None)
+        stance, swing = feet
         L, W = self.robot.foot_length, self.robot.foot_width
         low = {f: float(lowest_corner_z(*soles[f], L, W)) for f in (stance, swing)}
         h_plan = float(lowest_corner_z(foot_pos[swing], foot_R[swing], L, W))
@@ -309,7 +309,7 @@ class BalanceController:
         """(roll, pitch) torque about the sole centre, sole axes, of the planned centre of pressure
         of ``foot`` carrying ``force``: the desired ZMP in single support on this foot (clipped to
         the sole), the sole centre otherwise (same sign as the measured ``torque_sole``)."""
-        if force <= 0.0 or des.support != (LEFT if foot == "left" else RIGHT) or not np.all(np.isfinite(des.zmp)):
+        if force <= 0.0 or des.support != FOOT_BIT[foot] or not np.all(np.isfinite(des.zmp)):
             return np.zeros(2)
         d = np.asarray(sole_R, float).T @ np.array([des.zmp[0] - sole_pos[0], des.zmp[1] - sole_pos[1], 0.0])
         cx = float(np.clip(d[0], -0.5 * self.robot.foot_length, 0.5 * self.robot.foot_length))
@@ -349,10 +349,12 @@ class BalanceController:
         dbg["pelvis_desired"] = des.pelvis_position.copy()
         dbg["pelvis_measured"] = np.asarray(pelvis_meas, float).copy()
         dbg["pelvis_error"] = des.pelvis_position - pelvis_meas
+        R_des = _R(des.pelvis_quat)
+        rpy_d = matrix_to_rpy(R_des)
         if self.enabled["step_adjust"] and des.support != FLIGHT:
             self.step_adjust.update(dt, des.support, {f: self._swing_progress[f][des.frame] for f in FEET},
                                     pelvis_meas[:2], des.pelvis_position[:2], des.pelvis_velocity[:2],
-                                    self.pelvis_zmp.omega, float(matrix_to_rpy(_R(des.pelvis_quat))[2]))
+                                    self.omega, float(rpy_d[2]))
             dbg["step_adjust"] = dict(self.step_adjust.last)
 
         pel_cmd = des.pelvis_position.copy()
@@ -376,8 +378,6 @@ class BalanceController:
                 dbg["pelvis_zmp"] = dict(self.pelvis_zmp.last, gated=zm is None)
         elif self.enabled["pelvis_zmp"]:
             pel_cmd[:2] += self.pelvis_zmp.offset
-        R_des = _R(des.pelvis_quat)
-        rpy_d = matrix_to_rpy(R_des)
         R_cmd = R_des
         if self.enabled["orientation"]:
             rpy_m = quat_xyzw_to_rpy(meas.imu_quat)
@@ -394,7 +394,7 @@ class BalanceController:
             active = {}
             f_in = {}
             for i, f in enumerate(FEET):
-                planned_down = bool(des.support & (LEFT if f == "left" else RIGHT))
+                planned_down = bool(des.support & FOOT_BIT[f])
                 if planned_down and self._down_since[f] is None:
                     self._down_since[f] = t
                 elif not planned_down:

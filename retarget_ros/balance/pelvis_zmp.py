@@ -63,6 +63,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..filters import RateFilter
+
 
 class PelvisZmpController:
     def __init__(self, kp=(2.0, 2.0), kq=(4.0, 4.0), zmp_sign: float = 1.0, zmp_filter_tau: float = 0.1,
@@ -87,8 +89,7 @@ class PelvisZmpController:
         self.offset = np.zeros(2)
         self.zmp_filtered: np.ndarray | None = None
         self.zmp_desired_filtered: np.ndarray | None = None
-        self.pelvis_velocity_filtered: np.ndarray | None = None
-        self._pelvis_last: np.ndarray | None = None
+        self.pelvis_rate = RateFilter(self.velocity_filter_tau)
         self.elapsed = 0.0  # s since the first update (for the ramp-in)
         self.last = {}
 
@@ -99,16 +100,7 @@ class PelvisZmpController:
     def measured_velocity(self, dt: float, pelvis_measured) -> np.ndarray:
         """Pelvis xy velocity by differences of the measured pelvis, first-order low-passed
         (``velocity_filter_tau``); zero until two measurements are in."""
-        qm = np.asarray(pelvis_measured, float)[:2]
-        if self._pelvis_last is None or dt <= 0:
-            self.pelvis_velocity_filtered = np.zeros(2) if self.pelvis_velocity_filtered is None else self.pelvis_velocity_filtered
-        else:
-            v = (qm - self._pelvis_last) / dt
-            a = dt / (self.velocity_filter_tau + dt) if self.velocity_filter_tau > 0 else 1.0
-            self.pelvis_velocity_filtered = v if self.pelvis_velocity_filtered is None else (
-                self.pelvis_velocity_filtered + a * (v - self.pelvis_velocity_filtered))
-        self._pelvis_last = qm.copy()
-        return self.pelvis_velocity_filtered
+        return self.pelvis_rate.update(dt, np.asarray(pelvis_measured, float)[:2])
 
     def update(self, dt: float, zmp_desired, zmp_measured, pelvis_desired, pelvis_measured, pelvis_velocity_desired=None):
         """One tick: returns the commanded pelvis xy (= pelvis_desired + offset).

@@ -22,17 +22,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..footprint import LEFT, RIGHT
+from ..filters import RateFilter
+from ..footprint import FEET, FOOT_BIT, single_support
 from ..support_phases import runs
-
-FEET = ("left", "right")
 
 
 def swing_progress(support: np.ndarray) -> dict:
     """foot -> (T,) progress of its planned swings, 0 at lift-off to 1 at touch-down (NaN in stance)."""
     support = np.asarray(support)
     out = {}
-    for f, bit in (("left", LEFT), ("right", RIGHT)):
+    for f, bit in FOOT_BIT.items():
         prog = np.full(len(support), np.nan)
         for a, b in runs((support & bit) == 0):
             prog[a:b + 1] = (np.arange(a, b + 1) - a + 1) / (b - a + 2)
@@ -47,7 +46,7 @@ class StepAdjust:
         self.max_shift = float(max_shift)
         self.lateral_only = bool(lateral_only)
         self.ramp = max(float(ramp), 1e-3)
-        self.velocity_filter_tau = float(velocity_filter_tau)
+        self.pelvis_rate = RateFilter(velocity_filter_tau)
         self.freeze_after = float(freeze_after)
         self.reset()
 
@@ -55,8 +54,7 @@ class StepAdjust:
         self.offset = {f: np.zeros(2) for f in FEET}
         self._lift_offset = {f: np.zeros(2) for f in FEET}
         self._swinging = {f: False for f in FEET}
-        self._p_last = None
-        self._v = np.zeros(2)
+        self.pelvis_rate.reset()
         self._support_last = -1
         self.last: dict = {}
 
@@ -73,14 +71,10 @@ class StepAdjust:
         p = np.asarray(pelvis_meas_xy, float)
         if int(support) != self._support_last:
             # the estimate jumps where its loaded feet change: the rate restarts from the plan's
-            self._p_last = None
-            self._v = np.asarray(pelvis_vel_des_xy, float).copy()
+            self.pelvis_rate.reset(pelvis_vel_des_xy)
             self._support_last = int(support)
-        if self._p_last is not None and dt > 0:
-            a = dt / (self.velocity_filter_tau + dt)
-            self._v = (1 - a) * self._v + a * (p - self._p_last) / dt
-        self._p_last = p.copy()
-        err = p - np.asarray(pelvis_des_xy, float) + (self._v - np.asarray(pelvis_vel_des_xy, float)) / omega
+        v = self.pelvis_rate.update(dt, p)
+        err = p - np.asarray(pelvis_des_xy, float) + (v - np.asarray(pelvis_vel_des_xy, float)) / omega
         if self.lateral_only:
             lat = np.array([-np.sin(pelvis_yaw), np.cos(pelvis_yaw)])
             err = lat * float(err @ lat)
@@ -93,9 +87,9 @@ class StepAdjust:
             if swinging and not self._swinging[f]:
                 self._lift_offset[f] = self.offset[f].copy()
             self._swinging[f] = swinging
-        stance = {LEFT: "left", RIGHT: "right"}.get(int(support))
-        if stance is not None:
-            swing = "right" if stance == "left" else "left"
+        feet = single_support(support)
+        if feet is not None:
+            stance, swing = feet
             if self._swinging[swing] and progress[swing] <= self.freeze_after:
                 s = float(np.clip(progress[swing] / self.ramp, 0.0, 1.0))
                 w = s * s * (3.0 - 2.0 * s)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-FEET = ("left", "right")
+from ..footprint import FEET
 
 
 class SwingGuard:
