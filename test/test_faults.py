@@ -50,7 +50,7 @@ def test_node_killed_mid_demo_is_named_and_bag_stays_readable(short_dance_bag, t
     summary = bag_summary(out / "run_bag")  # closed and readable up to the moment of the kill
     frames = summary["topics"]["/mocap/frames"]["count"]
     assert frames > 0
-    assert "stopped:" in text and "mocap_player (0)" in text
+    assert "stopped:" in text and "mocap_player (0)" in text, text
 
 
 @pytest.fixture(scope="module")
