@@ -61,6 +61,8 @@ def cmd_graph(args) -> int:
             probe.close(destroy_participant=not graph.killed_nodes())
         codes = graph.stop()
         print("stopped: " + ", ".join(f"{n} ({_exit_text(c)})" for n, c in codes.items()), flush=True)
+        if graph.slow_stops():
+            print(f"slow to stop: {graph.slow_stops()}", flush=True)
 
 
 def _exit_text(code: int) -> str:

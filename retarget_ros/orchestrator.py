@@ -206,7 +206,10 @@ class Graph:
                 self._event.wait(poll_s if remaining is None else min(poll_s, remaining))
 
     def stop(self, grace_s: float = 5.0) -> dict[str, int]:
-        """SIGINT every node (reverse start order), then SIGTERM, then SIGKILL; returns exit codes."""
+        """SIGINT every node (reverse start order), then SIGTERM, then SIGKILL; returns exit codes.
+
+        ``stop_seconds`` then holds each node's time from the SIGINT to its exit. A node still alive
+        after the grace first gets SIGUSR1 (its threads' stacks go to its log), then SIGTERM."""
         with self._event:
             self._stopping = True
         for name in reversed(list(self.procs)):
@@ -216,24 +219,39 @@ class Graph:
                     proc.send_signal(signal.SIGINT)
                 except ProcessLookupError:
                     pass
-        deadline = time.monotonic() + grace_s
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            for proc in self.procs.values():
-                try:
-                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
-            alive = [p for p in self.procs.values() if p.poll() is None]
-            if not alive:
-                break
-            for p in alive:
-                p.send_signal(sig)
-            deadline = time.monotonic() + 2.0
-        for p in self.procs.values():
-            p.wait()
+        t0 = time.monotonic()
+        self.stop_seconds = {}
+        # SIGTERM half a second after SIGUSR1: a fatal signal sent at once would end the process
+        # before its handler has written the stacks.
+        escalations = [(grace_s, signal.SIGUSR1), (grace_s + 0.5, signal.SIGTERM), (grace_s + 2.5, signal.SIGKILL)]
+        with self._event:
+            while True:
+                now = time.monotonic() - t0
+                for name, proc in self.procs.items():
+                    if name not in self.stop_seconds and proc.poll() is not None:
+                        self.stop_seconds[name] = now
+                alive = [name for name in self.procs if name not in self.stop_seconds]
+                if not alive:
+                    break
+                if escalations and now >= escalations[0][0]:
+                    sig = escalations.pop(0)[1]
+                    for name in alive:
+                        try:
+                            self.procs[name].send_signal(sig)
+                        except ProcessLookupError:
+                            pass
+                    continue
+                # _pump notifies at each exit; the timeout only bounds the escalation's lateness
+                wake = escalations[0][0] - now if escalations else 0.5
+                self._event.wait(min(0.5, max(0.01, wake)))
         for t in self._log_threads:
             t.join(timeout=2.0)
         return {name: p.returncode for name, p in self.procs.items()}
+
+    def slow_stops(self, threshold_s: float = 2.0) -> str:
+        """'name 3.1 s, ...' for the nodes that took longer than threshold_s to stop ('' if none)."""
+        slow = {n: s for n, s in getattr(self, "stop_seconds", {}).items() if s > threshold_s}
+        return ", ".join(f"{n} {s:.1f} s" for n, s in sorted(slow.items(), key=lambda kv: -kv[1]))
 
     def __enter__(self) -> "Graph":
         self.start()

@@ -44,3 +44,22 @@ def apply_ros_environment(domain_id: int | None = None) -> dict:
             os.environ[key] = env[key]
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     return env
+
+
+def clean_stale_shared_memory() -> str:
+    """Remove the Fast DDS shared-memory files of dead processes; returns the tool's summary.
+
+    A node killed by a signal leaves its /dev/shm port and segment files behind, and they pile up
+    over a day of test runs. ``fastdds shm clean`` removes only files no live process holds a lock
+    on, so it is safe while other ROS processes run. Returns "" where the tool is not installed.
+    """
+    import shutil
+    import subprocess
+    import sys
+
+    tool = Path(sys.executable).with_name("fastdds")
+    tool = str(tool) if tool.is_file() else shutil.which("fastdds")
+    if not tool:
+        return ""
+    done = subprocess.run([tool, "shm", "clean"], capture_output=True, text=True, timeout=30)
+    return " ".join(line.strip() for line in done.stdout.splitlines() if "cleaned" in line)

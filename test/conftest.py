@@ -15,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from retarget_ros.ros_env import ros_environment  # noqa: E402
+from retarget_ros.ros_env import clean_stale_shared_memory, ros_environment  # noqa: E402
 from retarget_ros.config import real_data_dir  # noqa: E402  (tests import it from here)
 
 # Each test run leases a block of 20 ROS domains (20-39, 40-59 or 80-99; the benches use 70-79)
@@ -53,6 +53,11 @@ def domain_id() -> int:
     global _DOMAINS, _DOMAIN_LEASE
     if _DOMAINS is None:  # leased at the first test that needs ROS, not at collection
         first, _DOMAIN_LEASE = _lease_domain_block()
+        # Shared-memory files of nodes killed in earlier runs (the fault tests kill some) are
+        # suspected of slowing participant shutdown: start the run without them.
+        cleaned = clean_stale_shared_memory()
+        if cleaned:
+            print(f"fastdds shm clean: {cleaned}")
         _DOMAINS = itertools.cycle(range(first, first + DOMAIN_BLOCK_SIZE))
     return next(_DOMAINS)
 

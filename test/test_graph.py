@@ -15,7 +15,7 @@ from retarget_msgs.srv import MapDynamic
 
 from retarget_ros.graph_spec import graph_nodes
 from retarget_ros.nodes.mocap_player import FRAME_QOS, LATCHED_QOS
-from retarget_ros.orchestrator import Graph, NodeDied
+from retarget_ros.orchestrator import Graph, NodeDied, NodeSpec
 from ros_helpers import RosProbe
 
 
@@ -169,3 +169,25 @@ def test_a_clip_preset_reaches_the_nodes_it_configures():
     assert all(with_preset[n]["preset"] == "walk" for n in configured)
     assert all("preset" not in p for n, p in with_preset.items() if n not in configured)
     assert all("preset" not in s.params for s in graph_nodes(None, source="x.mcap"))
+
+
+def test_a_node_that_outlives_its_stop_grace_is_timed_and_leaves_its_stack(tmp_path):
+    """Graph.stop escalates past a node that ignores SIGINT: SIGUSR1 first (the stack of every
+    thread lands in the node's log, as node_runner registers it), then SIGTERM; the stop time is
+    recorded and named. No ROS here: the stuck process only has to ignore the signal."""
+    (tmp_path / "stuck_node.py").write_text(
+        "import faulthandler, signal, threading\n"
+        "faulthandler.register(signal.SIGUSR1, all_threads=True)\n"
+        "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+        "print('ready', flush=True)\n"
+        "threading.Event().wait()\n")
+    graph = Graph([NodeSpec("stuck", "stuck_node")], extra_env={"PYTHONPATH": str(tmp_path)}, echo_logs=False)
+    graph.start()
+    graph.wait(until=lambda: "ready" in graph.logs["stuck"], timeout=20)
+    codes = graph.stop(grace_s=0.5)
+    assert codes == {"stuck": -signal.SIGTERM}
+    assert graph.stop_seconds["stuck"] >= 0.5
+    log = "\n".join(graph.logs["stuck"])
+    assert "stuck_node.py" in log and "most recent call first" in log, log
+    assert graph.slow_stops(threshold_s=0.3).startswith("stuck ")
+    assert graph.slow_stops(threshold_s=60.0) == ""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 
@@ -12,6 +13,9 @@ from .executor_stop import drain_callbacks
 
 def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     apply_ros_environment()
+    # The orchestrator sends SIGUSR1 to a node that outlives its stop grace: every thread's stack
+    # then lands in the node's log, naming where the stop hangs.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     # A Python-level SIGINT handler that only records the request, installed before rclpy.init so
     # rclpy's handler chains to it: rclpy still shuts the context down (spin ends with
     # ExternalShutdownException), but no KeyboardInterrupt can land later in the middle of close().

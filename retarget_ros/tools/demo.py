@@ -156,6 +156,8 @@ def run_demo(args) -> int:
             probe.close(destroy_participant=not graph.killed_nodes())
         codes = graph.stop()
         progress.say("stopped: " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
+        if graph.slow_stops():
+            progress.say(f"slow to stop: {graph.slow_stops()}")
     progress.mark("graph_stopped")
     (out / "stage_metrics.json").write_text(json.dumps(progress.metrics, indent=2, default=str))
     if code != 0:
