@@ -538,13 +538,21 @@ def estimate_zmp(lm: HumanLandmarks, motion=None, human_params=None, cutoff_hz: 
 # streaming
 # ---------------------------------------------------------------------------------------------
 class StreamingZmpEstimator:
-    """One frame at a time: ``push(frame, t) -> (zmp_xy | None, com_xyz | None)``.
+    """One frame at a time: ``push_all(frame, t) -> [(t_k, zmp_xy, com_xyz), ...]``, ``flush()`` at the end.
 
     ``frame`` is ``HumanLandmarks.frame(i)``: ``{'positions': {name: (3,)}, 'rotations': {name:
-    (3,3)}}`` with at least ``REQUIRED_LANDMARKS`` / ``REQUIRED_ROTATIONS``. The outputs are for the
-    frame pushed ``latency_frames`` (= the Savitzky-Golay half-width M) pushes earlier; its time is
-    ``output_time``. None until 2M+1 frames are buffered, and whenever a frame in the window is
-    incomplete (NaN). Per push: one (3 x W) @ (W x 192) product and a few small array operations.
+    (3,3)}}`` with at least ``REQUIRED_LANDMARKS`` / ``REQUIRED_ROTATIONS``. Each output is for the
+    frame pushed ``latency_frames`` (= the Savitzky-Golay half-width M) pushes earlier, and none
+    while a frame in the window is incomplete (NaN). Per push: one (3 x W) @ (W x 192) product and a
+    few small array operations.
+
+    The clip's edges are estimated as the offline :func:`human_zmp` does (savgol mode 'interp': the
+    first and the last window's polynomial evaluated at the edge frames), so a whole clip streamed
+    gives the offline ZMP on every frame: the first output catches up from the first frame, and
+    ``flush()`` gives the last M frames. Without the edges, a clip that starts mid-walk held its
+    first estimate for 0.16 s and planned a desired ZMP up to 0.2 m off the actor's.
+    ``push(frame, t) -> (zmp_xy | None, com_xyz | None)`` is the centre output only (its time in
+    ``output_time``).
 
     ``model_params``: HumanModelParams (e.g. ``human_fit.load_human_params(...).rescaled(height,
     mass)``), a dict with 'b' (and 'mass_kg', 'height_m'), or a (10,) b.
@@ -580,6 +588,7 @@ class StreamingZmpEstimator:
         self._buf = None
         self._times = None
         self._count = 0
+        self._history: list | None = []  # every row until the first output, for the start's catch-up
         self.output_time: float | None = None
         self._masses = None
         self._inertias = None
@@ -605,6 +614,9 @@ class StreamingZmpEstimator:
         dt = 1.0 / self.rate_hz
         # savgol_coeffs(use='dot') expects samples in time order for the centre point
         self._coeffs = np.stack([savgol_coeffs(W, SG_POLYORDER, deriv=d, delta=dt, use="dot") for d in (0, 1, 2)])
+        # the window's polynomial at each of its positions (the edge frames, as savgol mode 'interp')
+        self._edge_coeffs = [np.stack([savgol_coeffs(W, SG_POLYORDER, deriv=d, pos=i, delta=dt, use="dot")
+                                       for d in (0, 1, 2)]) for i in range(W)]
         K = _S * 12
         self._buf = np.full((W, K), np.nan)
         self._times = np.full(W, np.nan)
@@ -625,6 +637,16 @@ class StreamingZmpEstimator:
         return pts, frs
 
     def push(self, frame: dict, t: float):
+        """The centre output of :meth:`push_all` (None, None while there is none)."""
+        outs = self.push_all(frame, t)
+        if not outs:
+            return None, None
+        self.output_time, zmp, com = outs[-1]
+        return zmp, com
+
+    def push_all(self, frame: dict, t: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """Add one frame; returns the outputs it completes, in time order: usually one, none
+        while the window fills, and at the first output every frame since the clip's first."""
         pts, frs = self._arrays(frame)
         if self.rate_hz is None:
             if self._t0 is None:
@@ -649,28 +671,48 @@ class StreamingZmpEstimator:
         row = np.concatenate([com.reshape(-1), R.reshape(-1)])
         if self._buf is None:  # rate unknown yet: keep the first frame for later
             self._pending = (row, float(t))
-            return None, None
+            return []
         if getattr(self, "_pending", None) is not None:
             r0, t0 = self._pending
             self._pending = None
             self._roll(r0, t0)
         self._roll(row, float(t))
         if self._count < self._W or self._masses is None:
-            return None, None
-        win = self._buf
-        if not np.isfinite(win).all():
-            return None, None
-        vals = self._coeffs @ win  # (3, K)
+            return []
+        M = self._M
+        if self._history is not None:  # the first output: every frame from the clip's first
+            rows = np.array([r for r, _ in self._history])
+            times = [tk for _, tk in self._history]
+            self._history = None
+            outs = [self._output(rows[:self._W], self._edge_coeffs[i], i, times[i]) for i in range(M)]
+            outs += [self._output(rows[c - M:c + M + 1], self._coeffs, M, times[c]) for c in range(M, len(rows) - M)]
+            return [o for o in outs if o is not None]
+        out = self._output(self._buf, self._coeffs, M, float(self._times[M]))
+        return [] if out is None else [out]
+
+    def flush(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """The clip's last M frames (call once, after its last push): the last window's polynomial
+        at them, as the offline estimate's edge. [] if the clip never filled a window."""
+        if self._count < self._W or self._masses is None or self._history is not None:
+            return []
+        outs = [self._output(self._buf, self._edge_coeffs[i], i, float(self._times[i]))
+                for i in range(self._M + 1, self._W)]
+        return [o for o in outs if o is not None]
+
+    def _output(self, window: np.ndarray, coeffs: np.ndarray, at: int, t: float):
+        """(t, zmp, body CoM) of window row ``at`` through the (3, W) value/derivative coefficients;
+        None when a frame in the window is incomplete."""
+        if not np.isfinite(window).all():
+            return None
+        vals = coeffs @ window  # (3, K)
         n3 = _S * 3
         com0 = vals[0, :n3].reshape(1, _S, 3)
         com2 = vals[2, :n3].reshape(1, _S, 3)
         R0, R1, R2 = (vals[d, n3:].reshape(1, _S, 3, 3) for d in (0, 1, 2))
         terms = dynamics_terms(com0, com2, R0, R1, R2, self.ground_z)
         zmp = zmp_from_terms(terms, self._masses, self._inertias)[0]
-        com_raw = win[self._M, :n3].reshape(_S, 3)
-        com_body = self._masses @ com_raw / self._masses.sum()
-        self.output_time = float(self._times[self._M])
-        return zmp, com_body
+        com_raw = window[at, :n3].reshape(_S, 3)
+        return t, zmp, self._masses @ com_raw / self._masses.sum()
 
     def _roll(self, row: np.ndarray, t: float) -> None:
         self._buf[:-1] = self._buf[1:]
@@ -678,10 +720,13 @@ class StreamingZmpEstimator:
         self._times[:-1] = self._times[1:]
         self._times[-1] = t
         self._count += 1
+        if self._history is not None:
+            self._history.append((row, t))
 
     def reset(self) -> None:
         if self._buf is not None:
             self._buf[:] = np.nan
             self._times[:] = np.nan
         self._count = 0
+        self._history = []
         self.output_time = None

@@ -36,3 +36,13 @@ def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
     assert metrics["zmp_in_support_fraction"] >= 0.97
     assert res.returncode == 0
     assert "zmp_in_support_fraction" in res.stdout  # the printed summary table
+    # The estimator's ZMP covers every frame of the clip, its first and last ones included (the
+    # differentiation window's edges): the mapper used to hold the first estimate over them.
+    from retarget_ros.ros.messages import to_seconds
+    from retarget_ros.ros.run_report import read_run
+
+    run = read_run(out / "run_bag")
+    frame_stamps = {round(to_seconds(m.header.stamp), 6) for m in run["/mocap/frames"]}
+    zmp_stamps = [round(to_seconds(m.header.stamp), 6) for m in run["/human/zmp"]]
+    assert len(frame_stamps) == len(run["/mocap/frames"]) == 600  # 5 s at the mocap's 120 Hz
+    assert set(zmp_stamps) == frame_stamps and len(zmp_stamps) == 600

@@ -248,6 +248,33 @@ def test_streaming_equals_offline_inside_the_clip():
     print(f"\nstreaming latency {M} frames = {M / lm.rate_hz * 1000:.0f} ms at {lm.rate_hz:g} Hz")
 
 
+def test_streaming_covers_every_frame_and_equals_offline_at_the_edges():
+    """push_all + flush give one output per frame, in order, equal to the offline estimate on
+    every frame: the first output catches up from frame 0 and flush gives the last M, with the
+    offline filter's edge rule (savgol mode 'interp')."""
+    motion, lm = _load(WALK)
+    b = default_params(lm.height_m, lm.mass_kg)
+    offline = ModelKinematics(lm).zmp(b)
+    com = model_com(lm, b, lm.mass_kg)
+    est = StreamingZmpEstimator(HumanModelParams(b, lm.mass_kg, lm.height_m), rate_hz=lm.rate_hz,
+                                geometry=ModelGeometry.from_landmarks(lm))
+    outs = [o for i in range(lm.frame_count) for o in est.push_all(lm.frame(i), i / lm.rate_hz)] + est.flush()
+    times = np.array([t for t, _, _ in outs])
+    np.testing.assert_allclose(times, np.arange(lm.frame_count) / lm.rate_hz, atol=1e-9)
+    zmp = np.array([z for _, z, _ in outs])
+    assert np.max(np.abs(zmp - offline)) < 1e-7
+    assert np.max(np.abs(np.array([c for _, _, c in outs]) - com)) < 1e-9
+    # self-calibrating (outputs wait for 30 frames), the catch-up still starts at frame 0
+    est = StreamingZmpEstimator(HumanModelParams(b, lm.mass_kg, lm.height_m), rate_hz=lm.rate_hz)
+    first = []
+    for i in range(lm.frame_count):
+        first = est.push_all(lm.frame(i), i / lm.rate_hz)
+        if first:
+            break
+    assert i == est.calibration_frames - 1 and len(first) == i + 1 - est.latency_frames
+    assert abs(first[0][0]) < 1e-12
+
+
 def test_streaming_self_calibrates_and_infers_rate():
     _, lm = _load(QTM)
     est = StreamingZmpEstimator(default_params(lm.height_m, lm.mass_kg), lm.mass_kg)

@@ -60,6 +60,7 @@ class HumanZmpEstimator(Node):
         self.info: ClipInfo | None = None
         self.estimator: StreamingZmpEstimator | None = None
         self.calibration = None
+        self.ground_z = 0.0
         self._end_info: ClipInfo | None = None
         self._end_seen = 0.0
         self._reset_stats()
@@ -99,6 +100,8 @@ class HumanZmpEstimator(Node):
         if not force and self.frames_in < info.frame_count and time.monotonic() - self._end_seen < END_GRACE_S:
             return
         self._end_info = None
+        if self.estimator is not None:
+            self._publish(self.estimator.flush())  # the clip's last frames, once all of them are in
         self.metrics_pub.publish(metrics_message("human_zmp", info.clip_id, {
             "frames_in": self.frames_in, "frame_count": info.frame_count, "zmp_out": self.zmp_out,
             "latency_frames": self.estimator.latency_frames if self.estimator else None,
@@ -144,19 +147,21 @@ class HumanZmpEstimator(Node):
             self.estimator = StreamingZmpEstimator(params, landmarks.mass_kg, rate_hz=info.frame_rate_hz,
                                                    cutoff_hz=float(self.get_parameter("filter_cutoff_hz").value),
                                                    ground_z=landmarks.ground_z, height_m=landmarks.height_m)
+        self.ground_z = landmarks.ground_z
         for i, msg in enumerate(batch):
-            zmp, com = self.estimator.push(landmarks.frame(i), to_seconds(msg.header.stamp))
-            if zmp is None:
-                continue
-            # The output belongs to an earlier frame (the differentiation window's centre).
-            stamp = time_msg(self.estimator.output_time)
-            self.zmp_pub.publish(_point(stamp, (zmp[0], zmp[1], landmarks.ground_z)))
-            if com is not None:
-                self.com_pub.publish(_point(stamp, com))
-            self.zmp_out += 1
+            self._publish(self.estimator.push_all(landmarks.frame(i), to_seconds(msg.header.stamp)))
         self.busy_s += time.perf_counter() - t0
         self._visualize(batch[-1], positions[-1], info)
         self._report_end()
+
+    def _publish(self, outputs) -> None:
+        """/human/zmp and /human/com of each output, stamped with the frame it belongs to (an earlier
+        one: the differentiation window's centre, or a clip edge)."""
+        for t, zmp, com in outputs:
+            stamp = time_msg(t)
+            self.zmp_pub.publish(_point(stamp, (zmp[0], zmp[1], self.ground_z)))
+            self.com_pub.publish(_point(stamp, com))
+            self.zmp_out += 1
 
     def _visualize(self, msg: MocapFrame, points: np.ndarray, info: ClipInfo) -> None:
         rate = float(self.get_parameter("visualization_rate_hz").value)

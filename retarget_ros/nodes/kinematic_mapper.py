@@ -67,6 +67,7 @@ class KinematicMapper(Node):
         self._end_info: ClipInfo | None = None  # END seen, frames still in flight
         self._end_time = 0.0
         self._last_frame_time = time.monotonic()
+        self._last_zmp_time = 0.0
         self._preview_request = None
         self._preview_wake = threading.Event()
         threading.Thread(target=self._preview_worker, daemon=True).start()
@@ -97,9 +98,11 @@ class KinematicMapper(Node):
             info = self._end_info
             if info is None or self.buffer.info is None or self.buffer.info.clip_id != info.clip_id:
                 return
-            complete = len(self.buffer) >= info.frame_count
-            # Quiet since END and since the last frame: what is missing is not coming.
-            quiet = time.monotonic() - max(self._last_frame_time, self._end_time)
+            # every frame, and the estimator's ZMP of every frame (its last ones follow the END)
+            complete = len(self.buffer) >= info.frame_count and all(
+                _ns_s(s) in self.zmp_by_stamp for s in self.buffer.stamps)
+            # Quiet since END and since the last frame or ZMP: what is missing is not coming.
+            quiet = time.monotonic() - max(self._last_frame_time, self._last_zmp_time, self._end_time)
             stalled = quiet > float(self.get_parameter("end_grace_s").value)
             if not (complete or stalled):
                 return
@@ -149,7 +152,12 @@ class KinematicMapper(Node):
             self._preview_wake.set()
 
     def _on_zmp(self, msg: PointStamped) -> None:
-        self.zmp_by_stamp[_ns(msg.header.stamp)] = (msg.point.x, msg.point.y)
+        with self.lock:
+            self.zmp_by_stamp[_ns(msg.header.stamp)] = (msg.point.x, msg.point.y)
+            self._last_zmp_time = time.monotonic()
+            ending = self._end_info is not None
+        if ending:
+            self._check_end()
 
     # --- live preview ------------------------------------------------------------------------
     def _preview_worker(self) -> None:
