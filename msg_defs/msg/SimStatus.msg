@@ -7,3 +7,6 @@ bool fell
 string fall_reason
 bool left_foot_contact
 bool right_foot_contact
+# Signed distance (m) of the measured ZMP to the support polygon of the loaded soles, at the
+# simulator's sole poses (positive inside); NaN when no foot is loaded.
+float64 zmp_margin_m

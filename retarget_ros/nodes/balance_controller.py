@@ -29,7 +29,6 @@ from ..ros.messages import time_msg
 from ..ros.metrics_topic import metrics_message, metrics_publisher
 from ..ros.node_runner import run_node
 from ..ros.qos import CONTROL, LATCHED
-from ..support_polygon import matrix_to_quat, signed_margin
 
 
 class BalanceControllerNode(Node):
@@ -135,10 +134,7 @@ class BalanceControllerNode(Node):
     def _record(self, k, t_clip, meas, dbg, stamp) -> None:
         m = self.motion
         frame = int(np.clip(round(t_clip * m.rate_hz), 0, m.frame_count - 1))
-        support = (1 if meas.contact["left"] else 0) | (2 if meas.contact["right"] else 0)
-        soles = self._measured_soles(meas, frame)
-        margin = float(signed_margin(meas.zmp[None], *soles, np.array([support]), self.robot.foot_length,
-                                     self.robot.foot_width)[0])
+        margin = meas.zmp_margin  # the bridge's, at the simulator's sole poses (as perform() measures)
         if 0 <= t_clip <= m.duration_s:
             self.log["zmp_m"].append(meas.zmp.copy())
             self.log["zmp_d"].append(np.asarray(dbg["zmp_desired"], float))
@@ -160,20 +156,6 @@ class BalanceControllerNode(Node):
             off = dbg["foot_impedance"]["offsets"]
             d.left_foot_impedance_dz, d.right_foot_impedance_dz = float(off["left"][0]), float(off["right"][0])
         self.debug_pub.publish(d)
-
-    def _measured_soles(self, meas, frame: int):
-        """Sole poses for the performance figures: the simulator's pelvis (/robot/odom) plus the
-        joint kinematics, so the support polygon is where the feet really are (as perform() does).
-        Without odometry, the planned soles."""
-        m = self.motion
-        if meas.pelvis_position is None:
-            return (m.left_foot_position[frame][None], m.left_foot_quat[frame][None],
-                    m.right_foot_position[frame][None], m.right_foot_quat[frame][None])
-        out = []
-        for foot in ("left", "right"):
-            f = meas.feet[foot]
-            out += [(meas.pelvis_position + f.point)[None], matrix_to_quat(f.rotation)[None]]
-        return tuple(out)
 
     def _finish(self, meas) -> None:
         self.finished = True

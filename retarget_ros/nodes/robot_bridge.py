@@ -118,7 +118,8 @@ class RobotBridge(Node):
         with self.lock:
             sim_t = self.tick / self.rate
             wall = max(time.monotonic() - self._wall_t0, 1e-9)
-            msgs = robot_io.encode_state(self.state, self.robot.joint_names, self.tick, sim_t / wall, sim_t)
+            msgs = robot_io.encode_state(self.state, self.robot.joint_names, self.tick, sim_t / wall, sim_t,
+                                         zmp_margin=self.sim.zmp_margin(self.state))
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=msgs["joints"].header.stamp))
         # Joint states last: everything else of the tick is already on its way.

@@ -53,7 +53,7 @@ def stamp_key(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float) -> dict:
+def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float, zmp_margin: float = float("nan")) -> dict:
     stamp = time_msg(sim_time)
     js = JointState(name=list(joint_names), position=state.q_joints.tolist(), velocity=state.v_joints.tolist())
     js.header.stamp = stamp
@@ -83,7 +83,7 @@ def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float) -> 
     out["odom"] = odom
     status = SimStatus(tick=int(tick), sim_time_s=float(sim_time), real_time_factor=float(rtf), fell=bool(state.fallen),
                        fall_reason=state.fall_reason, left_foot_contact=bool(state.contact["left"]),
-                       right_foot_contact=bool(state.contact["right"]))
+                       right_foot_contact=bool(state.contact["right"]), zmp_margin_m=float(zmp_margin))
     status.header.stamp = stamp
     out["status"] = status
     return out
@@ -117,6 +117,7 @@ class Measurement:
     pelvis_position: np.ndarray | None
     fallen: bool
     fall_reason: str
+    zmp_margin: float = float("nan")  # the bridge's, at the simulator's sole poses (figures only)
 
 
 def decode_state(parts: dict, robot, odom: Odometry | None = None) -> Measurement:
@@ -144,7 +145,7 @@ def decode_state(parts: dict, robot, odom: Odometry | None = None) -> Measuremen
         imu_gyro=np.array([imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z]),
         imu_acc=np.array([imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z]),
         feet=feet, contact={"left": status.left_foot_contact, "right": status.right_foot_contact}, zmp=zmp,
-        pelvis_position=pelvis, fallen=status.fell, fall_reason=status.fall_reason,
+        pelvis_position=pelvis, fallen=status.fell, fall_reason=status.fall_reason, zmp_margin=status.zmp_margin_m,
     )
 
 

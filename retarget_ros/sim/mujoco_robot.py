@@ -52,6 +52,7 @@ import mujoco
 import numpy as np
 
 from ..config import merged
+from ..support_polygon import matrix_to_quat, signed_margin
 
 GRAVITY = 9.81
 FEET = ("left", "right")
@@ -491,6 +492,18 @@ class SimRobot:
             fallen=fallen,
             fall_reason=reason,
         )
+
+    def zmp_margin(self, state: SimState) -> float:
+        """Signed distance (m) of ``state``'s measured ZMP to the polygon of its loaded soles, at the
+        simulator's sole poses: the figure perform() reports, for the bridge's status. (Sole poses
+        rebuilt from the joint states and the base would mix instants: MuJoCo's positions, sensors
+        included, are those before the last substep's integration, qpos is after; ~1 mm, which
+        decides whether a ZMP riding a sole edge is in or out.)"""
+        left, right = state.feet["left"], state.feet["right"]
+        support = (1 if state.contact["left"] else 0) | (2 if state.contact["right"] else 0)
+        return float(signed_margin(state.zmp[None], left.point[None], matrix_to_quat(left.rotation)[None],
+                                   right.point[None], matrix_to_quat(right.rotation)[None], np.array([support]),
+                                   self.robot.foot_length, self.robot.foot_width)[0])
 
     def q_full(self) -> np.ndarray:
         """Current pinocchio configuration [base pos, quat xyzw, joints] (ground truth)."""
