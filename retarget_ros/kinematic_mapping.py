@@ -40,7 +40,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .filters import lowpass, orthonormalize
+from .filters import lowpass
 from .footprint import FEET, LEFT, RIGHT
 from .lower_body import (
     HumanLowerBody,
@@ -48,6 +48,7 @@ from .lower_body import (
     LowerBodyResult,
     map_lower_body,
 )
+from .nearest_rotation import nearest_rotations
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
@@ -191,7 +192,7 @@ def extract_actor(landmarks, source: str = "") -> tuple[HumanLowerBody, HumanUpp
             if required:
                 raise InputError(f"rotation '{name}' not provided by the human model (have: {', '.join(sorted(Rm))})", source)
             return None
-        return orthonormalize(_fill_nan(Rm[name], name, source))
+        return nearest_rotations(_fill_nan(Rm[name], name, source))
 
     sole, foot_R = {}, {}
     for f in FEET:
@@ -231,7 +232,7 @@ def _lowpass(x: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | N
 def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
     if R is None:
         return None
-    return orthonormalize(_lowpass(R, rate, cutoff))
+    return nearest_rotations(_lowpass(R, rate, cutoff))
 
 
 def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, P, Rr):
@@ -266,7 +267,7 @@ def _resample_rot(R: np.ndarray | None, t_old: np.ndarray, t_new: np.ndarray) ->
     to second order for the small frame-to-frame rotations of mocap; vectorised, fast)."""
     if R is None:
         return None
-    return orthonormalize(_resample_pos(R, t_old, t_new))
+    return nearest_rotations(_resample_pos(R, t_old, t_new))
 
 
 def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):

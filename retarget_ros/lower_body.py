@@ -162,8 +162,9 @@ from .chain_batch import (
     skew,
     solve_pose,
 )
-from .filters import lowpass, orthonormalize, rate_limited_path
+from .filters import lowpass, rate_limited_path
 from .footprint import FEET, Footprint
+from .nearest_rotation import nearest_rotations
 from .robot_model import RobotModel, as_se3, rot_z
 from .rowwise import row_max_abs
 from .support_polygon import lowest_corner_z
@@ -1293,7 +1294,7 @@ def _reach_lowered_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R
         pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
         if np.any(need > 1e-6):  # the low-pass must not undo the lowering the reach needs
             pel[:, 2] = np.minimum(pel[:, 2], pelvis_scaled[:, 2] - need)
-        pelvis_R = orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+        pelvis_R = nearest_rotations(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
     return pel, pelvis_R, need
 
 
@@ -1307,7 +1308,7 @@ def _planned_pelvis(robot: RobotModel, pelvis_scaled: np.ndarray, pelvis_R: np.n
     pel = pelvis_scaled.copy()
     if o.pre_smooth_pelvis_hz:
         pel = _lowpass(pel, rate_hz, o.pre_smooth_pelvis_hz)
-        pelvis_R = orthonormalize(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
+        pelvis_R = nearest_rotations(_lowpass(pelvis_R, rate_hz, o.pre_smooth_pelvis_hz))
     z0 = robot.pelvis_height_initial
     band = height_band(robot, pel[:, :2], pelvis_R, foot_pos, foot_R, stance, (0.3 * z0, 1.15 * z0),
                        knee_margin=o.knee_margin, ankle_margin=o.ankle_margin)
@@ -1340,7 +1341,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
         return
     if o.smooth_pelvis_hz:
         pel = _lowpass(res.pelvis_pos, rate_hz, o.smooth_pelvis_hz)
-        Rp = orthonormalize(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
+        Rp = nearest_rotations(_lowpass(res.pelvis_R, rate_hz, o.smooth_pelvis_hz))
         new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
                                     restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
                for f in FEET}
@@ -1353,7 +1354,7 @@ def smooth_legs(robot: RobotModel, res: LowerBodyResult, stance: dict[str, np.nd
             w = np.clip(gaussian_filter1d(worse.astype(float), 0.05 * rate_hz, mode="nearest") * 3.0, 0.0, 1.0)
             w = np.maximum(w, worse)
             pel = (1 - w[:, None]) * pel + w[:, None] * res.pelvis_pos
-            Rp = orthonormalize((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
+            Rp = nearest_rotations((1 - w[:, None, None]) * Rp + w[:, None, None] * res.pelvis_R)
             new = {f: leg_ik_trajectory(robot, pel, Rp, res.foot_pos[f], res.foot_R[f], f, res.leg_q[f][0],
                                         restart_mask=stance[f], swing_rot_weight=o.swing_rot_weight, rate_hz=rate_hz)
                    for f in FEET}
