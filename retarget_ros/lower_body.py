@@ -262,7 +262,7 @@ def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndar
         accepted = False
         for _ in range(TRIALS):
             dq = dgesv(JtJ + lam * eye, g)[2]
-            step = np.abs(dq).max()
+            step = max(map(abs, dq.tolist()))  # np.abs(dq).max(), minus two numpy calls
             if step > MAX_STEP:
                 dq *= MAX_STEP / step
             q_new = np.minimum(np.maximum(q + dq, lo), hi)
