@@ -139,7 +139,10 @@ momentum rate: chain_batch kinematics and a batched Newton-Euler pass over the 6
 rest of the body through terms taken once from pinocchio (``_Kinematics``; equal to pinocchio
 frame by frame to rounding, ``batched_kinematics=False`` runs that instead); everything else is
 batched numpy over frames. The active-set re-solve of a step covers only the frames with a locked
-joint. G1, CMU modern dance (1123 frames): 1.5 s -> 0.45 s (bench/bench_pipeline.py).
+joint. G1, CMU modern dance (1123 frames): 1.5 s -> 0.45 s (bench/bench_pipeline.py). The second
+pass iterates like the first until its feedback starts (at a 1 cm step, the first's at 2 mm): it
+takes the first pass's setup and resumes from its state at the top of the last iteration both run
+alike (_SharedStart; the same result to the bit), 3-8 of its 20 iterations on the real clips.
 """
 
 from __future__ import annotations
@@ -854,14 +857,13 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
     (module doc); the result says which run it is (its last message)."""
     opt = options or DynamicOptions()
-    res = _map_with_reach_relief(motion, robot, opt)
+    strong = _second_pass_options(opt)
+    # the second pass iterates like the first until its feedback starts: it resumes from there
+    shared = _SharedStart(strong.feedback_start_m) if opt.second_pass_below is not None else None
+    res = _map_with_reach_relief(motion, robot, opt, shared)
     if (opt.second_pass_below is not None and res.status != "diverged"
             and res.zmp_in_support_fraction < opt.second_pass_below):
-        # from scratch (the first pass may not have settled), no reach relief rounds and no smoothing
-        # around unreached frames: measured no better with either, and the pass costs what the first did
-        strong = replace(opt, feedback_max_m=opt.second_pass_feedback_max_m, feedback_start_m=opt.second_pass_start_m,
-                         feedback_accept="inside", second_pass_below=None, smooth_constrained_s=0.0)
-        trial = _map_dynamic_once(motion, robot, strong)
+        trial = _map_dynamic_once(motion, robot, strong, resume=shared if shared.iteration else None)
         better = (trial.status != "diverged"
                   and (trial.zmp_in_support_fraction, -trial.zmp_rms_error_m) > (res.zmp_in_support_fraction, -res.zmp_rms_error_m))
         note = (f"second pass (ZMP feedback up to {1e3 * opt.second_pass_feedback_max_m:.0f} mm per correction): "
@@ -877,9 +879,18 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     return res
 
 
-def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions) -> DynamicResult:
-    """The mapping and its reach relief rounds (map_dynamic)."""
-    res = _map_dynamic_once(motion, robot, opt)
+def _second_pass_options(opt: DynamicOptions) -> DynamicOptions:
+    """The second pass's options (map_dynamic): from scratch (the first pass may not have settled),
+    no reach relief rounds and no smoothing around unreached frames (measured no better with
+    either, and the pass costs what the first did)."""
+    return replace(opt, feedback_max_m=opt.second_pass_feedback_max_m, feedback_start_m=opt.second_pass_start_m,
+                   feedback_accept="inside", second_pass_below=None, smooth_constrained_s=0.0)
+
+
+def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions,
+                           shared: _SharedStart | None = None) -> DynamicResult:
+    """The mapping and its reach relief rounds (map_dynamic); its first pass records ``shared``."""
+    res = _map_dynamic_once(motion, robot, opt, shared=shared)
     lowered = np.zeros(motion.frame_count)
     # a lowered pelvis moves the soles of the input's leg angles: from here the soles are targets
     feet = {k: getattr(res.motion, k) for k in ("left_foot_position", "left_foot_quat", "right_foot_position",
@@ -940,17 +951,52 @@ def _frames_outside(kin: _Kinematics, zmp_xy: np.ndarray, support, robot) -> int
     return int(np.sum(np.isfinite(margin) & (margin < 0.0)))
 
 
-def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
-                      give_up: tuple[int, float] | None = None) -> DynamicResult | None:
-    """The mapping of ``motion`` as it is (map_dynamic adds the reach relief rounds). ``give_up``
-    (iteration k, count): None if after iteration k the fewest frames with the CoM unreached at
-    the start of iterations 2..k is still above count (a reach relief trial that is clearly worse)."""
-    if opt.zmp_method not in ZMP_METHODS:
-        raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
-    if opt.feedback_accept not in ("rms", "inside"):
-        raise InputError(f"unknown feedback_accept '{opt.feedback_accept}' (known: rms, inside)")
-    timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
-                                 "multibody_zmp": 0.0, "metrics": 0.0}
+@dataclass
+class _PassSetup:
+    """What a pass over a motion computes before its iteration (_prepare_pass); read only from
+    then on, so passes over the same motion with the same setup options share one."""
+    zd: ZmpTrajectory
+    p_des: np.ndarray  # (T,2) desired ZMP, flight frames interpolated
+    messages: list[str]
+    q: np.ndarray  # (T,nq) input configurations
+    cols: np.ndarray
+    pelvis_in: np.ndarray
+    kin: _Kinematics  # after the input's centroidal pass (its _rest stays the same for any pass over the motion)
+    target_pos: np.ndarray
+    target_R: np.ndarray
+    input_rms: float
+    input_foot_error: float
+    base_xy_to_local: np.ndarray
+    leg_q: list
+    leg_c: list
+    lo: np.ndarray
+    hi: np.ndarray
+    all_leg_q: np.ndarray
+    riding: list | None
+    pins: tuple
+    seconds: float
+
+
+@dataclass
+class _SharedStart:
+    """A later pass over the same motion that iterates like this one until its ZMP feedback
+    starts (map_dynamic's second pass: only its feedback options differ): the pass it is handed
+    to records its setup and its loop state at the top of the last iteration up to which both
+    run alike, and the later pass resumes from there instead of repeating them. The iteration is
+    deterministic, so the later pass's result is the same as from scratch.
+
+    Alike means: neither pass has fed back (a pass feeds back only once the 95th-percentile
+    pelvis step of an iteration is below its ``feedback_start_m``), and the later pass would not
+    have fed back at the end of the iterations before."""
+    feedback_start_m: float  # the later pass's
+    setup: _PassSetup | None = None
+    iteration: int = 0  # resume at the top of this iteration (0: nothing recorded)
+    state: tuple = ()  # the loop state there (see _map_dynamic_once)
+
+
+def _prepare_pass(motion: RobotMotion, robot, opt: DynamicOptions) -> _PassSetup:
+    """The setup of _map_dynamic_once: inputs checked, desired ZMP, the input's centroidal pass,
+    the sole targets, joint limits, riding weights and moving-end pins."""
     t_start = time.perf_counter()
     validate_motion(motion, robot)
     rate = float(motion.rate_hz)
@@ -1011,12 +1057,45 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
         if opt.swing_rides_at_limits and not opt.swing_rides_pelvis:
             riding = [w * _near_limits(q[:, leg_q[k]], lo[6 * k:6 * k + 6], hi[6 * k:6 * k + 6], rate,
                                         opt.swing_ride_ramp_s) for k, w in enumerate(riding)]
-    timings["setup"] += time.perf_counter() - t_start
-
     pins = _moving_end_pins(c_in, rate, opt) if opt.pin_moving_ends else (None, None)
     for end, pin in zip(("start", "end"), pins):
         if pin is not None:
             messages.append(f"the clip {end}s in motion: the CoM there is pinned to the input's, not padded steady")
+    return _PassSetup(zd, p_des, messages, q, cols, pelvis_in, kin, target_pos, target_R, input_rms, input_foot_error,
+                      base_xy_to_local, leg_q, leg_c, lo, hi, all_leg_q, riding, pins, time.perf_counter() - t_start)
+
+
+def _copied(values):
+    """``values`` with its arrays and lists copied (also inside tuples), the rest as it is."""
+    if isinstance(values, tuple):
+        return tuple(_copied(v) for v in values)
+    return values.copy() if isinstance(values, (np.ndarray, list)) else values
+
+
+def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: tuple[int, float] | None = None,
+                      shared: _SharedStart | None = None, resume: _SharedStart | None = None) -> DynamicResult | None:
+    """The mapping of ``motion`` as it is (map_dynamic adds the reach relief rounds). ``give_up``
+    (iteration k, count): None if after iteration k the fewest frames with the CoM unreached at
+    the start of iterations 2..k is still above count (a reach relief trial that is clearly worse).
+    ``shared``: a later pass this one records its shared start for; ``resume``: the shared start
+    an earlier pass over ``motion`` recorded for this one (see _SharedStart)."""
+    if opt.zmp_method not in ZMP_METHODS:
+        raise InputError(f"unknown zmp_method '{opt.zmp_method}' (known: {', '.join(ZMP_METHODS)})")
+    if opt.feedback_accept not in ("rms", "inside"):
+        raise InputError(f"unknown feedback_accept '{opt.feedback_accept}' (known: rms, inside)")
+    timings: dict[str, float] = {"setup": 0.0, "com_solver": 0.0, "kinematics": 0.0, "resolution": 0.0,
+                                 "multibody_zmp": 0.0, "metrics": 0.0}
+    t_start = time.perf_counter()
+    rate = float(motion.rate_hz)
+    T = motion.frame_count
+    setup = resume.setup if resume is not None else _prepare_pass(motion, robot, opt)
+    if resume is None:
+        timings["setup"] = setup.seconds
+    zd, p_des, cols, pelvis_in, kin, pins = setup.zd, setup.p_des, setup.cols, setup.pelvis_in, setup.kin, setup.pins
+    target_pos, target_R, riding = setup.target_pos, setup.target_R, setup.riding
+    leg_q, leg_c, lo, hi, all_leg_q = setup.leg_q, setup.leg_c, setup.lo, setup.hi, setup.all_leg_q
+    base_xy_to_local, input_rms, input_foot_error = setup.base_xy_to_local, setup.input_rms, setup.input_foot_error
+    q, messages = setup.q.copy(), list(setup.messages)
     p_in = p_des.copy()
     changes: list[float] = []
     status = "max_iterations"
@@ -1031,7 +1110,10 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     fb_kept = None  # (frames outside, q, p_in) at the last accepted feedback (feedback_accept 'inside')
     p_in_prev = p_in.copy()
     unreached: list[int] = []
-    for it in range(1, max(1, opt.max_iterations) + 1):
+    if resume is not None:
+        it = resume.iteration - 1
+        q, com_des, changes, best, unreached, messages, clamped, reach_limited, reach_mask = _copied(resume.state)
+    for it in range(it + 1, max(1, opt.max_iterations) + 1):
         step_sum = np.zeros(T)
         step_max = 0.0
         try:
@@ -1079,6 +1161,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             break
         if change <= best[0]:
             best = (change, q.copy())
+        if shared is not None and fb_active and step_max < max(opt.feedback_start_m, shared.feedback_start_m):
+            shared = None  # one of the two passes feeds back at the end of this iteration: they part here
         fb_change = 0.0
         if fb_active:
             fb_change = np.inf
@@ -1131,6 +1215,9 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
             q = best[1]
             messages.append(f"pelvis change grew to {change:.3g} m/frame; returned the iteration with {best[0]:.3g}")
             break
+        if shared is not None and it < max(1, opt.max_iterations):
+            shared.setup, shared.iteration = setup, it + 1
+            shared.state = _copied((q, com_des, changes, best, unreached, messages, clamped, reach_limited, reach_mask))
 
     if fb_active and fb_kept is not None and status != "diverged":
         # the last correction was not judged in the loop (the resolution did not settle again)
@@ -1206,7 +1293,9 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions,
     timings["multibody_zmp"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     if riding is not None:
-        # the swing soles went with the pelvis by design: measured against where they went
+        # the swing soles went with the pelvis by design: measured against where they went (the
+        # setup's targets stay as they are: a later pass may share them)
+        target_pos, target_R = target_pos.copy(), target_R.copy()
         for k in range(2):
             moved = riding[k] > 0
             target_pos[k][moved] = kin.foot_pos[k][moved]

@@ -351,6 +351,26 @@ def test_reach_relief_trial_clearly_behind_is_given_up_early(g1):
     assert early.com_unreached_frames == full.com_unreached_frames
 
 
+def test_second_pass_resumed_where_it_parts_from_the_first_equals_it_from_scratch(g1):
+    # the second pass iterates like the first until its feedback starts; resumed from the state the
+    # first pass recorded there, its result is the same to the bit
+    from retarget_ros.dynamic_mapping import _map_dynamic_once, _second_pass_options, _SharedStart
+
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE, amplitude=0.7, frequency_hz=0.6)
+    opt = DynamicOptions()
+    strong = _second_pass_options(opt)
+    shared = _SharedStart(strong.feedback_start_m)
+    _map_dynamic_once(motion, g1, opt, shared=shared)
+    assert shared.iteration >= 2  # at least one iteration shared
+    resumed, scratch = _map_dynamic_once(motion, g1, strong, resume=shared), _map_dynamic_once(motion, g1, strong)
+    for name in ("q_joints", "pelvis_position", "com"):
+        assert np.array_equal(getattr(resumed.motion, name), getattr(scratch.motion, name)), name
+    assert np.array_equal(resumed.motion.zmp_planned.xy, scratch.motion.zmp_planned.xy, equal_nan=True)
+    assert resumed.iterations == scratch.iterations and resumed.pelvis_change_m == scratch.pelvis_change_m
+    assert resumed.messages == scratch.messages and resumed.zmp_in_support_fraction == scratch.zmp_in_support_fraction
+    assert resumed.timings_s["setup"] == 0.0  # the setup is the first pass's
+
+
 @pytest.mark.skipif(importlib.util.find_spec("retarget_ros.zmp_mapping") is None, reason="zmp_mapping not present")
 def test_nakaoka_method_runs(g1):
     motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
