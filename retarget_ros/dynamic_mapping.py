@@ -162,6 +162,7 @@ from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
+from .small_solve import solve_2x2, spd_solve
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
@@ -622,7 +623,7 @@ def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
     H = Jt @ J
     diag = np.einsum("tii->ti", H)  # a writable view: the damping added in place, no (T,n,n) temporaries
     diag += np.asarray(damping, float).reshape(-1, 1)
-    return np.linalg.solve(H, Jt @ B)
+    return spd_solve(H, Jt @ B)
 
 
 def _foot_errors(kin: _Kinematics, target_pos, target_R) -> np.ndarray:
@@ -677,7 +678,7 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         Rt = np.swapaxes(R, 1, 2)
         H += opt.foot_priority * (Rt @ R)
         g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
-    d = np.linalg.solve(H, g[:, :, None])[:, :, 0]
+    d = solve_2x2(H, g)
     nd = row_norm(d)
     d *= np.minimum(1.0, opt.max_step_m / np.maximum(nd, 1e-300))[:, None]
     return A, W, d
