@@ -159,7 +159,7 @@ from .chain_batch import batch_chain, cross, log3
 from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
-from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, zmp_from_wrench
+from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
 from .small_solve import solve_2x2, spd_solve
@@ -566,7 +566,7 @@ class _Kinematics:
     def _base_and_leg_rates(self, q_all: np.ndarray, rate_hz: float) -> tuple[np.ndarray, list, list]:
         """Base origin acceleration (T,3) and the legs' joint rates (T,6) as finite_difference_velocities."""
         dt = 1.0 / rate_hz
-        X = _diff_pad(q_all[:, np.concatenate([np.arange(3)] + self.leg_q)])
+        X = _diff_pad(q_all[:, np.concatenate([np.arange(3)] + self.leg_q)], moving_ends_of(q_all, rate_hz))
         xd = (X[2:] - X[:-2]) / (2 * dt)
         xdd = (X[2:] - 2 * X[1:-1] + X[:-2]) / dt**2
         return xdd[:, :3], [xd[:, 3:9], xd[:, 9:15]], [xdd[:, 3:9], xdd[:, 9:15]]

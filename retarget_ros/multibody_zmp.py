@@ -36,9 +36,22 @@ def pin_model(robot) -> pin.Model:
     raise TypeError(f"no pinocchio model in {type(robot).__name__}")
 
 
-def _diff_pad(x: np.ndarray) -> np.ndarray:
-    """x with one extrapolated frame at each end (constant velocity: a = 0 at the ends)."""
-    return np.concatenate([2 * x[:1] - x[1:2], x, 2 * x[-1:] - x[-2:-1]])
+def _diff_pad(x: np.ndarray, moving: tuple[bool, bool] = (False, False)) -> np.ndarray:
+    """x with one extrapolated frame at each end: constant velocity (a = 0) at an end at rest,
+    constant acceleration at an end that is moving (``moving``: start, end; see
+    :func:`moving_ends_of`), so its central second difference is its neighbour's. a = 0 at the
+    last frame of a clip that ends mid-stride put a spike into its ZMP: the velocity terms of the
+    momentum rate without the acceleration that balances them."""
+    start = 3 * x[:1] - 3 * x[1:2] + x[2:3] if moving[0] and len(x) >= 3 else 2 * x[:1] - x[1:2]
+    end = 3 * x[-1:] - 3 * x[-2:-1] + x[-3:-2] if moving[1] and len(x) >= 3 else 2 * x[-1:] - x[-2:-1]
+    return np.concatenate([start, x, end])
+
+
+def moving_ends_of(q_all: np.ndarray, rate_hz: float) -> tuple[bool, bool]:
+    """Whether the base of a trajectory q_all (T, 7 + nj) moves at its start / end."""
+    from .robot_motion import moving_ends
+
+    return moving_ends(np.asarray(q_all)[:, :3], rate_hz)
 
 
 def finite_difference_velocities(q_all: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -47,7 +60,8 @@ def finite_difference_velocities(q_all: np.ndarray, rate_hz: float) -> tuple[np.
     Base: pinocchio's free-flyer convention (body-frame twist): v_lin = R^T p', omega = the local
     angular velocity from log(R_t^T R_t+-1); a_lin = R^T p'' - omega x v_lin (spatial
     acceleration), a_ang = (log(R_t^T R_t+1) + log(R_t^T R_t-1)) / dt^2. Joints: central differences.
-    End frames: constant-velocity extrapolation.
+    End frames: extrapolated as :func:`_diff_pad` says (constant velocity at rest, constant
+    acceleration moving).
     """
     q_all = np.asarray(q_all, float)
     T = q_all.shape[0]
@@ -58,7 +72,8 @@ def finite_difference_velocities(q_all: np.ndarray, rate_hz: float) -> tuple[np.
     if T < 2:
         return v, a
     # joints and base position
-    X = _diff_pad(np.concatenate([q_all[:, :3], q_all[:, 7:]], axis=1))
+    moving = moving_ends_of(q_all, rate_hz)
+    X = _diff_pad(np.concatenate([q_all[:, :3], q_all[:, 7:]], axis=1), moving)
     xd = (X[2:] - X[:-2]) / (2 * dt)
     xdd = (X[2:] - 2 * X[1:-1] + X[:-2]) / dt**2
     v[:, 6:] = xd[:, 3:]
@@ -71,7 +86,9 @@ def finite_difference_velocities(q_all: np.ndarray, rate_hz: float) -> tuple[np.
     bwd = np.concatenate([-rel_next[:1], -rel_next])  # log(R_t^T R_t-1) ~ -log(R_t-1^T R_t)
     omega = (fwd - bwd) / (2 * dt)
     alpha = (fwd + bwd) / dt**2
-    alpha[0] = alpha[-1] = 0.0
+    # the ends as the positions': constant angular velocity at rest, constant acceleration moving
+    alpha[0] = alpha[1] if moving[0] and T >= 3 else 0.0
+    alpha[-1] = alpha[-2] if moving[1] and T >= 3 else 0.0
     v_lin = np.einsum("tji,tj->ti", Rm, xd[:, :3])
     a_lin = np.einsum("tji,tj->ti", Rm, xdd[:, :3]) - np.cross(omega, v_lin)
     v[:, :3] = v_lin

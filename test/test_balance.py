@@ -284,13 +284,18 @@ def test_controllers_earn_their_place_on_the_dance(dance_plans):
     assert not heavy.fell and heavy.zmp_inside_fraction > 0.97
 
 
-def test_talos_performs_the_dance_only_with_the_controllers(dance_plans):
+def test_talos_performs_the_dance_and_the_controllers_track_it_closer(dance_plans):
+    """Talos performs the demo clip with the controllers; open loop it no longer falls (it did
+    until the moving-end rule of the plan's finite differences, which moved the plan a little), so the controllers earn their place
+    by tracking: measured-vs-desired ZMP RMS 48.6 against 57.1 mm, pelvis roll/pitch RMS 9 against
+    25 mrad. (Pushes of 40 N for 0.2 s do not topple the heavy Talos either way.)"""
     motion = dance_plans["talos"]
     on = perform(motion, "talos", None, ALL_ON, 200.0)
     off = perform(motion, "talos", None, ALL_OFF, 200.0)
     print(f"Talos dance: on {on.summary()} | off {off.summary()}")
     assert not on.fell and on.zmp_inside_fraction > 0.95
-    assert off.fell
+    assert on.zmp_rms < 0.9 * off.zmp_rms
+    assert on.pelvis_rp_rms < 0.5 * off.pelvis_rp_rms
 
 
 # ---------------------------------------------------------------- swing guard, capture point, presets
