@@ -66,6 +66,19 @@ def merged(base: dict, overrides: dict | None) -> dict:
     return out
 
 
+def unknown_keys(overrides: dict | None, base: dict, prefix: str = "") -> list[str]:
+    """Dotted paths of the keys of ``overrides`` that ``base`` does not have (nested maps checked
+    key by key): what a misspelt or stale entry in a gains or preset file would silently add."""
+    out = []
+    for k, v in (overrides or {}).items():
+        path = f"{prefix}{k}"
+        if k not in base:
+            out.append(path)
+        elif isinstance(v, dict) and isinstance(base[k], dict):
+            out += unknown_keys(v, base[k], path + ".")
+    return out
+
+
 def resolve_named(kind: str, name_or_path: str) -> Path:
     """'g1' -> config/robots/g1.yaml; a path is returned as is."""
     p = Path(name_or_path)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 
-from .config import load_ros_params, resolve_named
+from .config import load_ros_params, resolve_named, unknown_keys
 from .errors import ConfigError
 
 
@@ -43,10 +43,15 @@ def _section(path, params: dict, name: str, options_type) -> dict:
 
 
 def load_preset(name_or_path: str) -> Preset:
+    from .balance.controller import default_gains
     from .dynamic_mapping import DynamicOptions
     from .lower_body import LowerBodyOptions
 
     path = resolve_named("presets", name_or_path)
     params = load_ros_params(path)
-    return Preset(path.stem, _section(path, params, "lower_body", LowerBodyOptions),
-                  dict(params.get("balance", {}) or {}), _section(path, params, "dynamic", DynamicOptions))
+    balance = dict(params.get("balance", {}) or {})
+    unknown = unknown_keys(balance, default_gains())
+    if unknown:
+        raise ConfigError(f"{path}: unknown balance gains {', '.join(unknown)} (see config/controllers/default.yaml)")
+    return Preset(path.stem, _section(path, params, "lower_body", LowerBodyOptions), balance,
+                  _section(path, params, "dynamic", DynamicOptions))

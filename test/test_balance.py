@@ -1,6 +1,7 @@
 """Balance controllers: unit tests on simple models, then closed loop in MuJoCo (G1)."""
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -416,6 +417,24 @@ def test_a_preset_with_an_unknown_option_is_refused(tmp_path):
     bad.write_text("/**:\n  ros__parameters:\n    dynamic:\n      second_pass_belo: 0.5\n")
     with pytest.raises(ConfigError, match="unknown dynamic options second_pass_belo"):
         load_preset(str(bad))
+
+
+def test_unknown_balance_gains_are_refused_by_name_in_presets_and_gains_files(tmp_path):
+    """A misspelt gain (nested or not) is a ConfigError naming its dotted path, not a silent extra
+    key the controller never reads; the shipped preset and gains files pass."""
+    from retarget_ros.balance.controller import load_gains
+    from retarget_ros.errors import ConfigError
+    from retarget_ros.presets import load_preset
+
+    text = "/**:\n  ros__parameters:\n    balance:\n      pelvis_zmp:\n        zmp_ramp: 0.25\n      pelvis_sorce: odometry\n"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    for load in (load_preset, load_gains):
+        with pytest.raises(ConfigError, match="unknown balance gains pelvis_zmp.zmp_ramp, pelvis_sorce"):
+            load(str(bad))
+    assert load_preset("walk").balance["pelvis_source"] == "odometry"
+    for gains_file in (Path(__file__).resolve().parent.parent / "config" / "controllers").glob("*.yaml"):
+        load_gains(gains_file)
 
 
 def test_stance_ankle_compliance_yields_only_to_the_torque_error_against_the_planned_cop():

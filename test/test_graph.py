@@ -120,11 +120,12 @@ def test_cli_graph_reports_dead_node_and_leaves_no_orphans(synthetic_bag, domain
         if proc.poll() is None:
             proc.kill()
     reader.join(5)
-    assert code == 3
-    assert "mocap_player" in err and "SIGKILL" in err
+    output = err + "".join(out_lines)
+    assert code == 3, output
+    assert "mocap_player" in err and "SIGKILL" in err, output
     assert any(line.startswith("[mocap_player]") for line in out_lines)
     for child in children:
-        assert not child.is_running() or child.status() == psutil.STATUS_ZOMBIE, f"orphan left: {child.pid}"
+        assert not child.is_running() or child.status() == psutil.STATUS_ZOMBIE, f"orphan left: {child.pid}\n{output}"
 
 
 def test_orchestrator_killed_hard_takes_children_with_it(synthetic_bag, domain_id, ros_env):
@@ -157,7 +158,7 @@ def test_sigterm_stops_graph_cleanly(synthetic_bag, domain_id, ros_env):
             break
     proc.send_signal(signal.SIGTERM)
     rest = proc.stdout.read()
-    assert proc.wait(30) == 130
+    assert proc.wait(30) == 130, "".join(lines) + rest
     assert "stopped: mocap_player (exit status 0), dynamic_mapping_service (exit status 0)" in rest, rest
 
 

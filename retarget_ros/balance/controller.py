@@ -89,9 +89,14 @@ def load_gains(path=None, node_name: str | None = None) -> dict:
 
     if path is None or Path(path).resolve() == _default_gain_path().resolve():
         return default_gains()
-    from ..config import load_ros_params
+    from ..config import load_ros_params, unknown_keys
+    from ..errors import ConfigError
 
-    return merged(default_gains(), load_ros_params(path, node_name).get("balance", {}))
+    gains = load_ros_params(path, node_name).get("balance", {})
+    unknown = unknown_keys(gains, default_gains())
+    if unknown:
+        raise ConfigError(f"{path}: unknown balance gains {', '.join(unknown)} (see config/controllers/default.yaml)")
+    return merged(default_gains(), gains)
 
 
 def _R(q) -> np.ndarray:

@@ -155,6 +155,14 @@ class BalanceControllerNode(Node):
         if "foot_impedance" in dbg:
             off = dbg["foot_impedance"]["offsets"]
             d.left_foot_impedance_dz, d.right_foot_impedance_dz = float(off["left"][0]), float(off["right"][0])
+        if "step_adjust" in dbg:
+            off = dbg["step_adjust"]["offsets"]
+            _vec(d.left_step_adjust_offset, list(off["left"][:2]) + [0.0])
+            _vec(d.right_step_adjust_offset, list(off["right"][:2]) + [0.0])
+        if "swing_guard" in dbg:
+            d.left_swing_guard_raise, d.right_swing_guard_raise = (float(dbg["swing_guard"]["raise"][f]) for f in ("left", "right"))
+        d.step_adjust_enabled = bool(self.enabled.get("step_adjust", False))
+        d.swing_guard_enabled = bool(self.enabled.get("swing_guard", False))
         self.debug_pub.publish(d)
 
     def _finish(self, meas) -> None:
