@@ -92,6 +92,7 @@ def test_cli_graph_reports_dead_node_and_leaves_no_orphans(synthetic_bag, domain
            "--source", str(synthetic_bag), "--domain-id", str(domain_id), "--until", "forever"]
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ready = threading.Event()
+    player_logged = threading.Event()
     out_lines: list[str] = []
 
     def read_stdout():
@@ -99,6 +100,8 @@ def test_cli_graph_reports_dead_node_and_leaves_no_orphans(synthetic_bag, domain
             out_lines.append(line)
             if "all nodes discoverable" in line:
                 ready.set()
+            if line.startswith("[mocap_player]"):
+                player_logged.set()
 
     reader = threading.Thread(target=read_stdout, daemon=True)
     reader.start()
@@ -112,7 +115,8 @@ def test_cli_graph_reports_dead_node_and_leaves_no_orphans(synthetic_bag, domain
                 if f"retarget_ros.nodes.{node}" in cmdline:
                     by_name[node] = child
         assert set(by_name) == {"mocap_player", "dynamic_mapping_service"}
-        # Log lines carry the node's name.
+        # Log lines carry the node's name (awaited: discoverable can come before the first line).
+        assert player_logged.wait(30), "".join(out_lines)
         by_name["mocap_player"].kill()
         err = proc.stderr.read()
         code = proc.wait(timeout=30)
@@ -192,3 +196,34 @@ def test_a_node_that_outlives_its_stop_grace_is_timed_and_leaves_its_stack(tmp_p
     assert "stuck_node.py" in log and "most recent call first" in log, log
     assert graph.slow_stops(threshold_s=0.3).startswith("stuck ")
     assert graph.slow_stops(threshold_s=60.0) == ""
+
+
+def test_a_node_whose_stop_hangs_dumps_its_stack_and_exits(tmp_path, ros_env):
+    """node_runner's stop watchdog: a node stuck in its own close() after SIGINT prints every
+    thread's stack and exits on its own (status 1) within SHUTDOWN_WATCHDOG_S, so it can neither
+    hang the graph's stop nor outlive a dead orchestrator."""
+    from retarget_ros.ros.node_runner import SHUTDOWN_WATCHDOG_S
+
+    script = tmp_path / "stuck_close.py"
+    script.write_text(
+        "import threading\n"
+        "from rclpy.node import Node\n"
+        "from retarget_ros.ros.node_runner import run_node\n"
+        "class StuckClose(Node):\n"
+        "    def __init__(self):\n"
+        "        super().__init__('stuck_close')\n"
+        "        print('ready', flush=True)\n"
+        "    def close(self):\n"
+        "        threading.Event().wait()\n"
+        "raise SystemExit(run_node(StuckClose))\n")
+    proc = subprocess.Popen([sys.executable, str(script)], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGINT)
+        rest = proc.stdout.read()
+        assert proc.wait(SHUTDOWN_WATCHDOG_S + 10) == 1, rest
+        assert "most recent call first" in rest and "in close" in rest, rest
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -10,17 +10,29 @@ from ..errors import RetargetError
 from ..ros_env import apply_ros_environment
 from .executor_stop import drain_callbacks
 
+# Shorter than the orchestrator's stop grace (5 s), so a hung stop is named by the node's own stack.
+SHUTDOWN_WATCHDOG_S = 4.0
+
 
 def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     apply_ros_environment()
     # The orchestrator sends SIGUSR1 to a node that outlives its stop grace: every thread's stack
     # then lands in the node's log, naming where the stop hangs.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    # A Python-level SIGINT handler that only records the request, installed before rclpy.init so
-    # rclpy's handler chains to it: rclpy still shuts the context down (spin ends with
+    # Python-level SIGINT/SIGTERM handlers that only record the request, installed before rclpy.init
+    # so rclpy's handlers chain to them: rclpy still shuts the context down (spin ends with
     # ExternalShutdownException), but no KeyboardInterrupt can land later in the middle of close().
+    # They also arm a watchdog: a stop that has not finished within SHUTDOWN_WATCHDOG_S dumps every
+    # thread's stack to the log and exits, so no node outlives a dead orchestrator (PDEATHSIG
+    # sends SIGTERM) or hangs in its stop (seen rarely under load; where, the stack will say).
     stop_requested = []
-    signal.signal(signal.SIGINT, lambda signum, frame: stop_requested.append(signum))
+
+    def on_stop_signal(signum, frame):
+        stop_requested.append(signum)
+        faulthandler.dump_traceback_later(SHUTDOWN_WATCHDOG_S, exit=True)
+
+    signal.signal(signal.SIGINT, on_stop_signal)
+    signal.signal(signal.SIGTERM, on_stop_signal)
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
