@@ -5,6 +5,7 @@ from __future__ import annotations
 import faulthandler
 import signal
 import sys
+import threading
 
 from ..errors import RetargetError
 from ..ros_env import apply_ros_environment
@@ -25,11 +26,20 @@ def run_node(node_factory, args=None, executor_threads: int = 1) -> int:
     # They also arm a watchdog: a stop that has not finished within SHUTDOWN_WATCHDOG_S dumps every
     # thread's stack to the log and exits, so no node outlives a dead orchestrator (PDEATHSIG
     # sends SIGTERM) or hangs in its stop (seen rarely under load; where, the stack will say).
+    # The handler also shuts the context down itself: once in a few dozen stops under load, rclpy's
+    # own handler woke the executor but left the context running, and spin went back to waiting
+    # (the watchdog's stack showed it in wait_for_ready_callbacks).
     stop_requested = []
 
     def on_stop_signal(signum, frame):
+        first = not stop_requested
         stop_requested.append(signum)
         faulthandler.dump_traceback_later(SHUTDOWN_WATCHDOG_S, exit=True)
+        rclpy_module = sys.modules.get("rclpy")
+        if first and rclpy_module is not None:
+            # from another thread: this handler may run while the main thread holds rclpy's
+            # (non-reentrant) context locks
+            threading.Thread(target=rclpy_module.try_shutdown, daemon=True, name="stop-signal").start()
 
     signal.signal(signal.SIGINT, on_stop_signal)
     signal.signal(signal.SIGTERM, on_stop_signal)
