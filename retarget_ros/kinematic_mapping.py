@@ -229,31 +229,52 @@ def _lowpass(x: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | N
     return None if x is None else lowpass(x, rate, cutoff)
 
 
-def _lowpass_rot(R: np.ndarray | None, rate: float, cutoff: float) -> np.ndarray | None:
-    if R is None:
-        return None
-    return nearest_rotations(_lowpass(R, rate, cutoff))
+def _apply_side_by_side(arrays: list, columns, rotations: bool = False) -> list:
+    """``columns`` ((T, N) -> (T', N), column by column) applied once to the arrays (each (T, ...);
+    None stays None) laid side by side, the results (T', ...) in their order; ``rotations``: the
+    arrays are (T, 3, 3) rotations, re-orthonormalised after. One filter or interpolation call
+    for the whole actor instead of one per trajectory (~25 of them: ~60 % of the extract stage)."""
+    present = [np.asarray(a, float) for a in arrays if a is not None]
+    if not present:
+        return list(arrays)
+    widths = [a[0].size for a in present]
+    block = columns(np.concatenate([a.reshape(len(a), -1) for a in present], axis=1))
+    if rotations:
+        block = nearest_rotations(block.reshape(len(block), -1, 3, 3)).reshape(len(block), -1)
+    parts = iter(np.split(block, np.cumsum(widths)[:-1], axis=1))
+    return [None if a is None else next(parts).reshape((len(block),) + np.shape(a)[1:]) for a in arrays]
 
 
-def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, P, Rr):
-    """The actor with ``P`` applied to every position trajectory and ``Rr`` to every rotation one."""
-    lo = HumanLowerBody({f: P(v) for f, v in lower.sole_pos.items()}, {f: Rr(v) for f, v in lower.foot_R.items()},
-                        P(lower.pelvis_pos), Rr(lower.pelvis_R), lower.leg_length, lower.hip_distance,
-                        None if lower.contact_points is None else {f: [P(x) for x in v] for f, v in lower.contact_points.items()})
-    up = HumanUpperBody({s: P(v) for s, v in upper.shoulder.items()}, {s: P(v) for s, v in upper.elbow.items()},
-                        {s: P(v) for s, v in upper.wrist.items()},
-                        None if upper.hand_R is None else {s: Rr(v) for s, v in upper.hand_R.items()},
-                        lo.pelvis_R, Rr(upper.torso_R), Rr(upper.head_R), upper.arm_length)
+def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, columns):
+    """The actor with ``columns`` ((T, N) -> (T', N), column by column) applied to every position
+    trajectory and, element-wise, to every rotation one (re-orthonormalised after)."""
+    contacts = lower.contact_points or {}
+    hand_R = upper.hand_R or {}
+    positions = (list(lower.sole_pos.values()) + [lower.pelvis_pos] + [x for v in contacts.values() for x in v]
+                 + list(upper.shoulder.values()) + list(upper.elbow.values()) + list(upper.wrist.values()))
+    rotations = list(lower.foot_R.values()) + [lower.pelvis_R] + list(hand_R.values()) + [upper.torso_R, upper.head_R]
+    P = iter(_apply_side_by_side(positions, columns))
+    Rr = iter(_apply_side_by_side(rotations, columns, rotations=True))
+    # rebuilt in the order the lists were filled
+    sole = {f: next(P) for f in lower.sole_pos}
+    pelvis = next(P)
+    contact_out = {f: [next(P) for _ in v] for f, v in contacts.items()}
+    shoulder, elbow, wrist = ({s: next(P) for s in d} for d in (upper.shoulder, upper.elbow, upper.wrist))
+    foot_R = {f: next(Rr) for f in lower.foot_R}
+    pelvis_R = next(Rr)
+    hand_out = {s: next(Rr) for s in hand_R}
+    torso_R, head_R = next(Rr), next(Rr)
+    lo = HumanLowerBody(sole, foot_R, pelvis, pelvis_R, lower.leg_length, lower.hip_distance,
+                        None if lower.contact_points is None else contact_out)
+    up = HumanUpperBody(shoulder, elbow, wrist, None if upper.hand_R is None else hand_out, pelvis_R, torso_R, head_R,
+                        upper.arm_length)
     return lo, up
 
 
 def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
     """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
     re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
-    P = lambda x: _lowpass(x, rate, cutoff)
-    Rr = lambda x: _lowpass_rot(x, rate, cutoff)
-    lo, up = _map_actor(lower, upper, P, Rr)
-    return lo, up
+    return _map_actor(lower, upper, lambda block: lowpass(block, rate, cutoff))
 
 
 def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray:
@@ -262,21 +283,13 @@ def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.nda
     return out.reshape((len(t_new),) + x.shape[1:])
 
 
-def _resample_rot(R: np.ndarray | None, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray | None:
-    """Rotations at new times: element-wise linear interpolation re-orthonormalised (equal to slerp
-    to second order for the small frame-to-frame rotations of mocap; vectorised, fast)."""
-    if R is None:
-        return None
-    return nearest_rotations(_resample_pos(R, t_old, t_new))
-
-
 def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):
     T = len(lower.pelvis_pos)
     t_old = np.arange(T) / rate
     t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
-    P = lambda x: _resample_pos(x, t_old, t_new)
-    Rr = lambda x: _resample_rot(x, t_old, t_new)
-    lo, up = _map_actor(lower, upper, P, Rr)
+    # element-wise linear interpolation of the rotations, re-orthonormalised: equal to slerp to
+    # second order for the small frame-to-frame rotations of mocap (vectorised, fast)
+    lo, up = _map_actor(lower, upper, lambda block: _resample_pos(block, t_old, t_new))
     z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(2)])
     return lo, up, z
 

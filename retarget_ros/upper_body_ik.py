@@ -28,6 +28,7 @@ regularisation ``damping`` and a proximal term ``smoothing`` on the change from 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -119,38 +120,46 @@ def _orientation_solve(chain, key, R_t, q, lo, hi, iters, damping):
 
 def _arm_solve(chain, w_t, e_t, R_t, q, lo, hi, iters, o: UpperBodyOptions, smoothing: float):
     # straight on pinocchio (a private Data, the chain's universe frame): the targets move to that
-    # frame once, which leaves every residual, H and g as they are in the chain's root frame;
-    # ndarray.dot rather than @: the same products with less call overhead on these small arrays
+    # frame once, which leaves every residual, H and g as they are in the chain's root frame. The
+    # weighted residuals (wrist, elbow, hand rotation) and their Jacobian rows are stacked, so H
+    # and g are one product each: numpy's call overhead on these small arrays is most of the cost
     bc = batch_chain(chain)
     model, data = bc.model, bc.data
     fw, fe, fh = bc.frame_ids["wrist"], bc.frame_ids["elbow"], bc.frame_ids["hand"]
     if bc.root is not None:
         w_t, e_t = bc.root.actInv(w_t), bc.root.actInv(e_t)
         R_t = None if R_t is None else bc.root.rotation.T @ R_t
-    n = chain.n
-    reg = (o.damping + smoothing) * np.eye(n)
+    hand = R_t is not None and o.w_hand_rot > 0
+    reg, w_rows, w_col = _arm_constants(chain.n, o.damping + smoothing, o.w_wrist, o.w_elbow,
+                                        o.w_hand_rot if hand else None)
     q_prev = q.copy()  # proximal term: stay near the previous knot (smooth, no chattering)
-    ww, we, wr = o.w_wrist ** 2, o.w_elbow ** 2, o.w_hand_rot ** 2
-    hand = R_t is not None and wr > 0
+    place, jac, LWA = pin.updateFramePlacement, pin.getFrameJacobian, pin.LOCAL_WORLD_ALIGNED
     for _ in range(iters):
         pin.computeJointJacobians(model, data, q)
-        ew = w_t - pin.updateFramePlacement(model, data, fw).translation
-        ee = e_t - pin.updateFramePlacement(model, data, fe).translation
-        Jw = pin.getFrameJacobian(model, data, fw, pin.LOCAL_WORLD_ALIGNED)[:3]
-        Je = pin.getFrameJacobian(model, data, fe, pin.LOCAL_WORLD_ALIGNED)[:3]
-        H = ww * Jw.T.dot(Jw) + we * Je.T.dot(Je) + reg
-        g = ww * Jw.T.dot(ew) + we * Je.T.dot(ee) - smoothing * (q - q_prev)
-        cost = ww * ew.dot(ew) + we * ee.dot(ee)
+        parts = [w_t - place(model, data, fw).translation, e_t - place(model, data, fe).translation]
+        rows = [jac(model, data, fw, LWA)[:3], jac(model, data, fe, LWA)[:3]]
         if hand:
-            er = pin.log3(R_t.dot(pin.updateFramePlacement(model, data, fh).rotation.T))
-            Jr = pin.getFrameJacobian(model, data, fh, pin.LOCAL_WORLD_ALIGNED)[3:]
-            H += wr * Jr.T.dot(Jr)
-            g += wr * Jr.T.dot(er)
-            cost += wr * er.dot(er)
-        if cost < 1e-12:
+            parts.append(pin.log3(R_t.dot(place(model, data, fh).rotation.T)))
+            rows.append(jac(model, data, fh, LWA)[3:])
+        r = np.concatenate(parts) * w_rows
+        A = np.vstack(rows) * w_col
+        if r.dot(r) < 1e-12:
             break
-        q = q + _box_ls(H, g, lo - q, hi - q)
+        At = A.T
+        g = At.dot(r)
+        if smoothing:
+            g -= smoothing * (q - q_prev)
+        q = q + _box_ls(At.dot(A) + reg, g, lo - q, hi - q)
     return q
+
+
+@lru_cache(maxsize=None)
+def _arm_constants(n: int, reg: float, w_wrist: float, w_elbow: float, w_hand_rot: float | None):
+    """_arm_solve's fixed arrays (read only): the regularisation reg I, the residual weights as a
+    row (wrist, elbow[, hand rotation] x 3) and as a column."""
+    w = [w_wrist] * 3 + [w_elbow] * 3 + ([] if w_hand_rot is None else [w_hand_rot] * 3)
+    w = np.array(w)
+    return reg * np.eye(n), w, w[:, None]
 
 
 def human_arm_length(h: HumanUpperBody) -> float:
