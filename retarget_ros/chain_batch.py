@@ -7,12 +7,12 @@ forward kinematics of the tracked frames (``pose``) and their geometric Jacobian
 6 x n, [linear; angular], root-frame axes), both equal to ``KinematicChain.pose`` /
 ``KinematicChain.jacobian`` frame by frame.
 
-:func:`solve_pose` is the per-frame Levenberg-Marquardt of ``lower_body._chain_pose_ik`` run on
-all frames together: the same weighting (position 1, rotation ``rot_weight`` m/rad, optionally
+:func:`solve_pose` is the per-frame Levenberg-Marquardt :func:`solve_pose_one` run on all
+frames together: the same weighting (position 1, rotation ``rot_weight`` m/rad, optionally
 per frame), the same adaptive damping, step rejection (up to 4 trials per iteration), 0.3 rad
 step cap, projection on the joint limits and stopping rules, each frame with its own state; a
-frame leaves the batch as soon as it has converged or stalled. Python loops run over joints and
-iterations, never over frames, which is what makes a trajectory of a thousand frames cheap.
+frame leaves the batch as soon as it has converged or stalled, and the last few go on one by one.
+Python loops run over joints and iterations, never over many frames, which is what makes a trajectory of a thousand frames cheap.
 Batched helpers for the same kind of work: ``log3``, ``exp3``, ``cross``, ``skew`` and ``box_ls``
 (the box-constrained least squares of ``upper_body_ik._box_ls``, per row).
 
@@ -22,16 +22,20 @@ kernels that want pinocchio itself without disturbing the KinematicChain's cache
 
 from __future__ import annotations
 
+from functools import lru_cache
+from math import sqrt
 from weakref import WeakKeyDictionary
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv  # np.linalg.solve's routine, minus its checks
 
 from .errors import ConfigError
 from .rowwise import row_max_abs, row_norm
 
 MAX_STEP = 0.3  # rad: largest joint change of one LM step
 TRIALS = 4  # damping increases (x10) tried before an iteration gives up
+HANDOFF_FRAMES = 8  # frames: solve_pose finishes this few still iterating one by one (solve_pose_one)
 NEAR_PI = 1e-3  # rad: below pi - this the rotation axis comes from the skew part, above from the symmetric part
 
 
@@ -77,10 +81,9 @@ class BatchChain:
         root = chain.root_from_universe  # universe -> chain root: every pose below is in the root frame
         self._R0 = root.rotation.copy()
         self._p0 = root.translation.copy()
-        # per joint A, B, C and [placement translation | placement rotation @ axis] (3, 2): R_parent
-        # times each gives what the joint adds (see joint_frames)
-        self._rodrigues = np.empty((self.n, 3, 3, 3))
-        self._offsets = np.empty((self.n, 3, 2))
+        # per joint A, B, C and [placement translation | placement rotation @ axis | 0] (4, 3, 3):
+        # R_parent times each gives what the joint adds (see joint_frames)
+        self._blocks = np.zeros((self.n, 4, 3, 3))
         for j in range(1, model.njoints):
             if model.parents[j] != j - 1:
                 raise ConfigError(f"chain {chain.joint_names}: joint '{model.names[j]}' does not follow its predecessor")
@@ -92,9 +95,9 @@ class BatchChain:
             P = model.jointPlacements[j]
             Rp = P.rotation
             # Rot(a, q) = I + sin q K + (1 - cos q) K^2
-            self._rodrigues[j - 1] = (Rp @ (np.eye(3) + K @ K), Rp @ K, -Rp @ K @ K)
-            self._offsets[j - 1] = np.column_stack([P.translation, Rp @ a])
-        # for single configurations (lower_body._chain_pose_ik): pinocchio itself, on a private
+            self._blocks[j - 1, :3] = (Rp @ (np.eye(3) + K @ K), Rp @ K, -Rp @ K @ K)
+            self._blocks[j - 1, 3, :, :2] = np.column_stack([P.translation, Rp @ a])
+        # for single configurations (solve_pose_one, upper_body_ik): pinocchio itself, on a private
         # Data so the KinematicChain's cached forward kinematics stay valid
         self.model = model
         self.data = model.createData()
@@ -125,11 +128,11 @@ class BatchChain:
         axes = [None]
         s, c = np.sin(q[:, :upto, None, None]), np.cos(q[:, :upto, None, None])
         for j in range(upto):
-            # (3T, 3) x (3, k) products (a fixed base: 3 x 3): much faster in numpy than stacked
-            # 3 x 3 products, and each result contiguous
+            # (3T, 3) x (3, 3) products (a fixed base: 3 x 3), the four blocks in one broadcast
+            # call (a small batch's cost is mostly call overhead): much faster in numpy than
+            # stacked 3 x 3 products, and each block's result contiguous
             R_parent = self._R0 if j == 0 and base is None else Rs[-1].reshape(-1, 3)
-            XA, XB, XC = ((R_parent @ M).reshape(-1, 3, 3) for M in self._rodrigues[j])
-            X = (R_parent @ self._offsets[j]).reshape(-1, 3, 2)
+            XA, XB, XC, X = (R_parent @ self._blocks[j]).reshape(4, -1, 3, 3)
             R = s[:, j] * XB
             R += XA
             R += c[:, j] * XC
@@ -210,14 +213,87 @@ def _norm3(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ti,ti->t", v, v))
 
 
+@lru_cache(maxsize=None)
+def _lm_constants(n: int, damping: float, rot_weight: float) -> tuple[np.ndarray, ...]:
+    """solve_pose_one's fixed arrays (read only): identity, damping term, error weights as a row
+    and a column."""
+    eye = np.eye(n)
+    w = np.array([1.0, 1.0, 1.0, rot_weight, rot_weight, rot_weight])
+    return eye, damping * eye, w, w[:, None]
+
+
+def solve_pose_one(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, tol_pos: float, tol_rot: float, max_iter: int, damping: float, rot_weight: float,
+                   lam: float = 1e-4):
+    """Levenberg-Marquardt for the full 6D pose of one frame of a chain (root-frame target),
+    projected on the joint limits, from ``q`` with the damping ``lam``. A step that does not lower
+    the weighted error is rejected and the damping raised, so unreachable targets end at the
+    nearest reachable pose near the start instead of wandering to far-away configurations
+    (solve_pose: the same for many frames at once). Returns ``(q, position error, rotation error,
+    iterations)``. Written for speed, straight on pinocchio (the BatchChain's private Data): it is
+    the leg IK's sequential kernel (a few microseconds of numpy call overhead per line and trial
+    is most of its cost: hence the cached constants, local names and ``ndarray.dot``, which is
+    faster than ``@`` on these small arrays)."""
+    model, data, fid, root = bc.model, bc.data, bc.frame_ids[key], bc.root
+    fk, place, log3, jacobian, LWA = (pin.forwardKinematics, pin.updateFramePlacement, pin.log3,
+                                      pin.computeFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
+    eye, damp, w, w_col = _lm_constants(bc.n, float(damping), float(rot_weight))
+
+    def pose_error(q):  # [target - position; log3(R_target R^T)] in the root frame
+        fk(model, data, q)
+        M = place(model, data, fid)
+        if root is not None:
+            M = root * M
+        return np.concatenate((p_t - M.translation, log3(R_t.dot(M.rotation.T))))
+
+    q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
+    tol_p2, tol_r2 = tol_pos * tol_pos, tol_rot * tol_rot
+    e = pose_error(q)
+    we = w * e
+    cost = float(we.dot(we))
+    it = 0
+    for it in range(max_iter):
+        e_p, e_r = e[:3], e[3:]
+        if e_p.dot(e_p) < tol_p2 and e_r.dot(e_r) < tol_r2:
+            break
+        J = jacobian(model, data, q, fid, LWA)
+        if root is not None:
+            J = np.vstack([root.rotation.dot(J[:3]), root.rotation.dot(J[3:])])
+        J = J * w_col
+        Jt = J.T
+        JtJ = Jt.dot(J) + damp
+        g = Jt.dot(we)
+        accepted = False
+        for _ in range(TRIALS):
+            dq = dgesv(JtJ + lam * eye, g)[2]
+            step = max(map(abs, dq.tolist()))  # np.abs(dq).max(), minus two numpy calls
+            if step > MAX_STEP:
+                dq *= MAX_STEP / step
+            q_new = np.minimum(np.maximum(q + dq, lo), hi)
+            e_new = pose_error(q_new)
+            we_new = w * e_new
+            c_new = float(we_new.dot(we_new))
+            if c_new < cost:
+                improved = cost - c_new
+                q, e, we, cost = q_new, e_new, we_new, c_new
+                lam = max(lam / 3.0, 1e-7)
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted or improved < 1e-12:
+            break
+    e_p, e_r = e[:3], e[3:]
+    return q, sqrt(e_p.dot(e_p)), sqrt(e_r.dot(e_r)), it  # np.linalg.norm's arithmetic, minus its overhead
+
+
 def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, tol_pos: float, tol_rot: float, max_iter: int | np.ndarray, damping: float,
                rot_weight: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Pose IK of frame ``key`` for T root-frame targets (``p_t`` (T,3), ``R_t`` (T,3,3)) from
     seeds ``q0`` (T, n); ``max_iter`` and ``rot_weight`` (m/rad) a number or one per frame. Frame
-    by frame the same iteration as ``lower_body._chain_pose_ik``; returns ``(q (T,n),
-    position_error (T,), rotation_error (T,), iterations (T,) int)``, iterations counted as that
-    function's ``it``."""
+    by frame the same iteration as ``solve_pose_one`` (which finishes the last HANDOFF_FRAMES
+    frames still iterating); returns ``(q (T,n), position_error (T,), rotation_error (T,),
+    iterations (T,) int)``, iterations counted as that function's ``it``."""
     q = np.clip(np.asarray(q0, float), lo, hi)
     T, n = q.shape
     max_iter = np.broadcast_to(np.asarray(max_iter, int), (T,))
@@ -229,13 +305,20 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
     its = np.maximum(max_iter - 1, 0)
     active = np.arange(T)
     eye = np.eye(n)
+    handed = {}  # frame -> (position error, rotation error) of the frames finished by solve_pose_one
     for it in range(int(max_iter.max(initial=0))):
         a = active[max_iter[active] > it]
         done = (_norm3(e[a, :3]) < tol_pos) & (_norm3(e[a, 3:]) < tol_rot)
         its[a[done]] = it
         a = a[~done]
-        if not len(a):
-            active = a
+        if len(a) <= HANDOFF_FRAMES:
+            # a batch iteration costs what ~15 frames' do one by one: the last few frames go on
+            # with the per-frame kernel from where they are (the same iteration, state included)
+            for i in a:
+                q[i], ep_i, er_i, it_i = solve_pose_one(bc, key, p_t[i], R_t[i], q[i], lo, hi, tol_pos, tol_rot,
+                                                        int(max_iter[i]) - it, damping, float(w[i, 3]), float(lam[i]))
+                its[i] = it + it_i
+                handed[i] = (ep_i, er_i)
             break
         Jw = J[a] * w[a, :, None]
         Jt = np.swapaxes(Jw, 1, 2)
@@ -265,7 +348,10 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
         stop = ~accepted | (improved < 1e-12)
         its[a[stop]] = it
         active = a[~stop]
-    return q, _norm3(e[:, :3]), _norm3(e[:, 3:]), its
+    ep, er = _norm3(e[:, :3]), _norm3(e[:, 3:])
+    for i, (ep_i, er_i) in handed.items():
+        ep[i], er[i] = ep_i, er_i
+    return q, ep, er, its
 
 
 # --------------------------------------------------------------------------------------------

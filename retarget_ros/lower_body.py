@@ -146,21 +146,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
-from math import sqrt
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv  # np.linalg.solve's routine, minus its checks
 
 from .chain_batch import (
-    MAX_STEP,
-    TRIALS,
     batch_chain,
     box_ls,
     exp3,
     log3,
     skew,
     solve_pose,
+    solve_pose_one,
 )
 from .filters import lowpass, rate_limited_path
 from .footprint import FEET, Footprint
@@ -208,78 +205,14 @@ class IKInfo:
     reachable: bool
 
 
-@lru_cache(maxsize=None)
-def _lm_constants(n: int, damping: float, rot_weight: float) -> tuple[np.ndarray, ...]:
-    """_chain_pose_ik's fixed arrays (read only): identity, damping term, error weights as a row
-    and a column."""
-    eye = np.eye(n)
-    w = np.array([1.0, 1.0, 1.0, rot_weight, rot_weight, rot_weight])
-    return eye, damping * eye, w, w[:, None]
-
-
 def _chain_pose_ik(chain, key: str, p_t: np.ndarray, R_t: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                    tol_pos: float, tol_rot: float, max_iter: int, damping: float, rot_weight: float | None = None):
-    """Levenberg-Marquardt for the full 6D pose of one frame of a chain (root-frame target),
-    projected on the joint limits. A step that does not lower the weighted error is rejected and
-    the damping raised, so unreachable targets end at the nearest reachable pose near the start
-    instead of wandering to far-away configurations. (chain_batch.solve_pose: the same for many
-    frames at once.) Written for speed, straight on pinocchio: it is the sequential path's kernel
-    (a few microseconds of numpy call overhead per line and trial is most of its cost: hence the
-    cached constants, local names and ``ndarray.dot``, which is faster than ``@`` on these small
-    arrays). The chain's own cached forward kinematics are left alone (its users call ``chain.fk``)."""
-    bc = batch_chain(chain)
-    model, data, fid, root = bc.model, bc.data, bc.frame_ids[key], bc.root
-    fk, place, log3, jacobian, LWA = (pin.forwardKinematics, pin.updateFramePlacement, pin.log3,
-                                      pin.computeFrameJacobian, pin.LOCAL_WORLD_ALIGNED)
-    rw = ROT_WEIGHT if rot_weight is None else float(rot_weight)
-    eye, damp, w, w_col = _lm_constants(chain.n, float(damping), rw)
-
-    def pose_error(q):  # [target - position; log3(R_target R^T)] in the root frame
-        fk(model, data, q)
-        M = place(model, data, fid)
-        if root is not None:
-            M = root * M
-        return np.concatenate((p_t - M.translation, log3(R_t.dot(M.rotation.T))))
-
-    q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
-    tol_p2, tol_r2 = tol_pos * tol_pos, tol_rot * tol_rot
-    e = pose_error(q)
-    we = w * e
-    cost = float(we.dot(we))
-    lam = 1e-4
-    it = 0
-    for it in range(max_iter):
-        e_p, e_r = e[:3], e[3:]
-        if e_p.dot(e_p) < tol_p2 and e_r.dot(e_r) < tol_r2:
-            break
-        J = jacobian(model, data, q, fid, LWA)
-        if root is not None:
-            J = np.vstack([root.rotation.dot(J[:3]), root.rotation.dot(J[3:])])
-        J = J * w_col
-        Jt = J.T
-        JtJ = Jt.dot(J) + damp
-        g = Jt.dot(we)
-        accepted = False
-        for _ in range(TRIALS):
-            dq = dgesv(JtJ + lam * eye, g)[2]
-            step = max(map(abs, dq.tolist()))  # np.abs(dq).max(), minus two numpy calls
-            if step > MAX_STEP:
-                dq *= MAX_STEP / step
-            q_new = np.minimum(np.maximum(q + dq, lo), hi)
-            e_new = pose_error(q_new)
-            we_new = w * e_new
-            c_new = float(we_new.dot(we_new))
-            if c_new < cost:
-                improved = cost - c_new
-                q, e, we, cost = q_new, e_new, we_new, c_new
-                lam = max(lam / 3.0, 1e-7)
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted or improved < 1e-12:
-            break
-    e_p, e_r = e[:3], e[3:]
-    return q, sqrt(e_p.dot(e_p)), sqrt(e_r.dot(e_r)), it  # np.linalg.norm's arithmetic, minus its overhead
+    """chain_batch.solve_pose_one (Levenberg-Marquardt for the 6D pose of one frame, root-frame
+    target) on the chain's BatchChain, orientation weight ROT_WEIGHT unless given; returns
+    ``(q, position error, rotation error, iterations)``. The chain's own cached forward
+    kinematics are left alone (its users call ``chain.fk``)."""
+    return solve_pose_one(batch_chain(chain), key, p_t, R_t, q, lo, hi, tol_pos, tol_rot, max_iter, damping,
+                          ROT_WEIGHT if rot_weight is None else float(rot_weight))
 
 
 def leg_ik(robot: RobotModel, pelvis_pose, foot_pose, foot: str, q_seed=None, *, tol_pos: float = 1e-4,

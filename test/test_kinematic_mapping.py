@@ -334,6 +334,34 @@ def test_batched_ik_unreachable_targets_end_as_the_sequential_solver(name):
         assert ep[t] + rw[t] * er[t] <= ep1 + rw[t] * er1 + 1e-6
 
 
+def test_batched_ik_hands_its_last_frames_to_the_per_frame_kernel_unchanged(monkeypatch):
+    # reachable targets and a few out of reach (they iterate longest), a rotation weight per frame:
+    # the batch that finishes its last HANDOFF_FRAMES frames one by one (solve_pose_one, state
+    # carried over) ends where the batch that runs every iteration itself does, iteration counts
+    # included
+    import retarget_ros.chain_batch as cb
+    from retarget_ros.lower_body import ROT_WEIGHT
+
+    robot = RobotModel.load("g1")
+    ch, q_true = _leg_samples(robot, "left", 40, 0.3, seed=5)
+    bc = cb.batch_chain(ch)
+    p_t, R_t = bc.pose(q_true, "sole")
+    p_t[::8] -= np.array([0.0, 0.0, 0.3])
+    rw = np.where(np.arange(len(p_t)) % 2, ROT_WEIGHT, 0.05)
+    home = np.tile(robot.q_joints_initial()[ch.idx], (len(p_t), 1))
+    args = (bc, "sole", p_t, R_t, home, ch.q_lower, ch.q_upper, 1e-4, 1e-3, 30, 1e-8, rw)
+    assert cb.HANDOFF_FRAMES > 0
+    one, calls = cb.solve_pose_one, []
+    monkeypatch.setattr(cb, "solve_pose_one", lambda *a: calls.append(a) or one(*a))
+    handed = cb.solve_pose(*args)
+    assert 0 < len(calls) <= cb.HANDOFF_FRAMES
+    monkeypatch.setattr(cb, "HANDOFF_FRAMES", -1)
+    batched = cb.solve_pose(*args)
+    for a, b in zip(handed[:3], batched[:3]):
+        assert np.abs(a - b).max() < 1e-9
+    assert np.array_equal(handed[3], batched[3]) and handed[3].max() > 5  # some frames did iterate on
+
+
 @pytest.mark.parametrize("name", ["g1", "talos"])
 def test_batched_leg_ik_trajectory_as_the_sequential_one(name):
     # a squat too deep for the legs in its middle (off target there: the sequential path's frames),
