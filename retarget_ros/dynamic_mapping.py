@@ -205,6 +205,13 @@ class DynamicOptions:
     foot_priority: float = 1e3  # sole residual vs CoM error weight in the pelvis step (matters only at joint limits)
     smooth_constrained_s: float = 0.03  # Gaussian sigma (s) smoothing the pelvis correction around frames the legs could not follow (0: off)
     reach_fraction: float = 0.99  # keep hip-ankle distance <= this x the stretched-leg length (pelvis xy limited)
+    # Swing soles beyond reach_fraction of the stretched leg are solved for the nearest point within
+    # it (along the hip-ankle line): at the stretched-leg singularity the per-frame solves jumped
+    # between poses. Planned ZMP inside (default/modern/salsa/walk) G1 99.4/92.7/65.9/98.4 ->
+    # 99.4/93.1/65.8/99.5 %, Talos 99.6/94.7/87.9/100 -> 99.8/96.7/90.4/100 %. Sensitive: the same
+    # rule at 0.985 / 0.995 of the leg gives means of 92.5 / 92.5 % over the 8 (92.3 off, 93.1 here),
+    # at 0.97 91.6 %; and the G1 modern dance's swing knee still flips at 6.8-7.0 s.
+    swing_within_reach: bool = True
     smooth_accel_above: float | None = None  # m/s^2 (off: measured worse, the leg re-fit adds spikes): frames whose output pelvis xy acceleration exceeds this are smoothed like unreached ones (None: off)
     smooth_pelvis_hz: float | None = None  # final zero-phase low-pass of the whole pelvis xy correction, legs re-fitted (off: the pelvis must cancel fast limb CoM motion)
     smooth_swing_hz: float | None = None  # final low-pass of the swing legs' angles (stance frames kept; None: off)
@@ -739,6 +746,26 @@ def _riding_targets(target_pos: np.ndarray, riding, pelvis_xy: np.ndarray, pelvi
     return out
 
 
+def _reachable_swing_targets(kin, target_pos: np.ndarray, target_R: np.ndarray, support: np.ndarray, opt) -> np.ndarray:
+    """With ``opt.swing_within_reach``: (2,T,3) sole targets with each swing sole whose ankle is
+    beyond ``opt.reach_fraction`` of the stretched leg from the hip pulled along the hip-ankle line
+    to that distance; else the targets as they are. The per-frame leg solves on an unreachable
+    swing sole end at the stretched-leg singularity and jump between nearest-reachable poses."""
+    if not opt.swing_within_reach:
+        return target_pos
+    fraction = opt.reach_fraction
+    out = target_pos.copy()
+    for k, bit in enumerate((1, 2)):
+        swing = (np.asarray(support) & bit) == 0
+        ankle_offset = np.einsum("tij,j->ti", target_R[k], kin.ankle_in_sole[k])
+        v = target_pos[k] + ankle_offset - kin.hip_pos[k]
+        n = row_norm(v)
+        r = fraction * kin.reach[k]
+        far = swing & (n > r)
+        out[k][far] = kin.hip_pos[k][far] + v[far] * (r / n[far])[:, None] - ankle_offset[far]
+    return out
+
+
 def _moving_end_pins(com: np.ndarray, rate_hz: float, opt) -> tuple:
     """(start, end) CoM xy pins for solve_com: the input CoM at an end where it moves faster than
     ``opt.moving_end_speed`` (robot_motion.moving_ends), else None (steady padding)."""
@@ -1140,7 +1167,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
                         return None
                 t2 = time.perf_counter()
                 timings["com_solver"] += t2 - t1
-                ride_pos = _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt)
+                ride_pos = _reachable_swing_targets(kin, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt),
+                                                    target_R, motion.support, opt)
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, ride_pos, target_R, base_xy_to_local, leg_q,
                                                           leg_c, all_leg_q, lo, hi, opt, riding)
                 nd = row_norm(d)
@@ -1260,8 +1288,9 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
             smoothed = int(np.sum(w > 1e-3))
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt), target_R, leg_q, leg_c,
-                                lo, hi, opt, riding)
+                _legs_only_step(kin, q, _reachable_swing_targets(kin, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt),
+                                                                 target_R, motion.support, opt),
+                                target_R, leg_q, leg_c, lo, hi, opt, riding)
         timings["resolution"] += time.perf_counter() - t0
 
     # ---- not in the paper: the per-frame resolution (step caps, reach limits, joint limits) leaves

@@ -275,7 +275,8 @@ def test_riding_sole_follows_the_ramp_after_lift_off(g1):
     lift = 60
     motion.support = motion.support.copy()
     motion.support[:lift] = DOUBLE  # both feet down (the raised left sole held), then right only
-    opt = DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, smooth_constrained_s=0.0)
+    # swing_within_reach off: it would pull this out-of-reach sole in too, on top of the ride
+    opt = DynamicOptions(zmp_feedback=False, reach_relief_rounds=0, smooth_constrained_s=0.0, swing_within_reach=False)
     ch = g1.leg_chain("left")
     w = (_swing_riding(np.asarray(motion.support), RATE, opt.swing_ride_ramp_s)[0]
          * _near_limits(motion.q_joints[:, g1.leg_joint_ids["left"]], ch.q_lower, ch.q_upper, RATE, opt.swing_ride_ramp_s))
@@ -544,3 +545,29 @@ def test_second_pass_plans_the_walk_inside_and_is_kept_only_when_better():
     quiet = map_dynamic(kin.motion, robot, DynamicOptions(second_pass_below=first.zmp_in_support_fraction))
     assert not any("second pass" in m for m in quiet.messages)
     assert quiet.zmp_in_support_fraction == first.zmp_in_support_fraction
+
+
+def test_an_unreachable_swing_sole_is_solved_for_the_nearest_point_within_reach(g1):
+    """swing_within_reach: a swing sole whose ankle lies beyond reach_fraction of the stretched leg
+    is aimed at the point of the hip-ankle line at that distance; reachable swing soles and stance
+    soles keep their targets."""
+    from types import SimpleNamespace
+
+    from retarget_ros.dynamic_mapping import _reachable_swing_targets
+
+    T = 4
+    hip = np.zeros((2, T, 3))
+    hip[:, :, 2] = 1.0
+    R = np.broadcast_to(np.eye(3), (2, T, 3, 3)).copy()
+    kin = SimpleNamespace(hip_pos=hip, reach=[1.0, 1.0], ankle_in_sole=[np.array([0.0, 0.0, 0.1])] * 2)
+    target = np.zeros((2, T, 3))
+    target[:, :, 0] = [0.0, 0.2, 0.6, 0.6]  # ankle 0.9 / 0.92 / 1.08 / 1.08 m from the hip
+    support = np.array([2, 2, 2, 3])  # left swings in frames 0-2, stands in frame 3; right stands
+    opt = DynamicOptions()
+    out = _reachable_swing_targets(kin, target, R, support, opt)
+    ankle = out[0] + np.array([0.0, 0.0, 0.1]) - hip[0]
+    assert np.allclose(out[0, :2], target[0, :2])  # within reach: unchanged
+    assert np.isclose(np.linalg.norm(ankle[2]), opt.reach_fraction * 1.0)
+    assert np.allclose(np.cross(ankle[2], target[0, 2] + [0, 0, 0.1] - hip[0, 2]), 0.0)  # along the line
+    assert np.allclose(out[0, 3], target[0, 3]) and np.allclose(out[1], target[1])  # stance: unchanged
+    assert np.array_equal(_reachable_swing_targets(kin, target, R, support, DynamicOptions(swing_within_reach=False)), target)
