@@ -286,10 +286,11 @@ def test_controllers_earn_their_place_on_the_dance(dance_plans):
 
 
 def test_talos_performs_the_dance_and_the_controllers_track_it_closer(dance_plans):
-    """Talos performs the demo clip with the controllers; open loop it no longer falls (it did
-    until the moving-end rule of the plan's finite differences, which moved the plan a little), so the controllers earn their place
-    by tracking: measured-vs-desired ZMP RMS 48.6 against 57.1 mm, pelvis roll/pitch RMS 9 against
-    25 mrad. (Pushes of 40 N for 0.2 s do not topple the heavy Talos either way.)"""
+    """Talos performs the demo clip with the controllers and tracks it closer than open loop.
+    Whether the open-loop Talos falls depends on small plan changes (at 2.0-2.4 s with most plans
+    measured; with one it did not, at ZMP RMS 57.1 against 48.6 mm and pelvis roll/pitch RMS 25
+    against 9 mrad), so the claim is the tracking. (Pushes of 40 N for 0.2 s did not topple the
+    heavy Talos either way.)"""
     motion = dance_plans["talos"]
     on = perform(motion, "talos", None, ALL_ON, 200.0)
     off = perform(motion, "talos", None, ALL_OFF, 200.0)
