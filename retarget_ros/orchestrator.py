@@ -105,6 +105,7 @@ class Graph:
         self._event = threading.Condition()
         self._stopping = False
         self.failure: NodeDied | None = None
+        self.stop_seconds: dict[str, float] = {}  # per node, SIGINT to exit (filled by stop())
         self._print_lock = threading.Lock()
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -250,7 +251,7 @@ class Graph:
 
     def slow_stops(self, threshold_s: float = 2.0) -> str:
         """'name 3.1 s, ...' for the nodes that took longer than threshold_s to stop ('' if none)."""
-        slow = {n: s for n, s in getattr(self, "stop_seconds", {}).items() if s > threshold_s}
+        slow = {n: s for n, s in self.stop_seconds.items() if s > threshold_s}
         return ", ".join(f"{n} {s:.1f} s" for n, s in sorted(slow.items(), key=lambda kv: -kv[1]))
 
     def __enter__(self) -> "Graph":
