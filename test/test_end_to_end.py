@@ -46,3 +46,26 @@ def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
     zmp_stamps = [round(to_seconds(m.header.stamp), 6) for m in run["/human/zmp"]]
     assert len(frame_stamps) == len(run["/mocap/frames"]) == 600  # 5 s at the mocap's 120 Hz
     assert set(zmp_stamps) == frame_stamps and len(zmp_stamps) == 600
+
+
+def test_two_replays_of_a_bag_give_the_same_plan_and_performance(tmp_path, short_dance_bag, domain_id, ros_env):
+    """The graph is deterministic: the estimator's clip constants come from the clip's first
+    calibration_s whatever its timer batches hold, and the bridge steps in lockstep. Two replays of
+    one bag give the same stable motion to the bit and the same performance figures."""
+    import numpy as np
+
+    from retarget_ros.ros.messages import robot_motion_from_msg
+    from retarget_ros.ros.run_report import read_run
+
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        res = subprocess.run([sys.executable, "-m", "retarget_ros.cli", "demo", str(short_dance_bag), "-o", str(out),
+                              "--domain-id", str(domain_id)], env=ros_env, capture_output=True, text=True, timeout=600)
+        assert res.returncode in (0, 6), res.stdout[-3000:] + res.stderr[-3000:]
+        metrics = json.loads((out / "metrics.json").read_text())
+        metrics.pop("timings_s")
+        runs.append((metrics, robot_motion_from_msg(read_run(out / "run_bag")["/stable_motion"][-1])))
+    (m0, s0), (m1, s1) = runs
+    assert np.array_equal(s0.q_joints, s1.q_joints) and np.array_equal(s0.pelvis_position, s1.pelvis_position)
+    assert m0 == m1

@@ -42,6 +42,8 @@ class HumanZmpEstimator(Node):
         self.declare_parameter("filter_cutoff_hz", DEFAULT_CUTOFF_HZ)
         self.declare_parameter("batch_period_s", 0.03)
         self.declare_parameter("visualization_rate_hz", 30.0)
+        # s of the clip's first frames that fix its constants (floor, pelvis correction, heel offsets)
+        self.declare_parameter("calibration_s", 1.0)
         self.params_file = self.get_parameter("human_params").value or None
         self.fitted = None
         if self.params_file:
@@ -118,11 +120,15 @@ class HumanZmpEstimator(Node):
             self.plate_pub.publish(PointStamped(header=msg.header, point=msg.net_center_of_pressure))
 
     def _drain(self) -> None:
+        calibration_frames = max(1, int(round(float(self.get_parameter("calibration_s").value) * (
+            self.info.frame_rate_hz if self.info is not None else 1.0))))
         with self.lock:
             info = self.info
             if info is None:
                 return
             batch = [m for m in self.pending if m.clip_id == info.clip_id]
+            if self.calibration is None and len(batch) < calibration_frames and self._end_info is None:
+                return  # the clip constants wait for their frames (a timer batch's size is timing)
             self.pending = deque(m for m in self.pending if m.clip_id != info.clip_id)
         if not batch:
             self._report_end()
@@ -130,17 +136,22 @@ class HumanZmpEstimator(Node):
         t0 = time.perf_counter()
         names = list(batch[0].point_names)
         positions = np.stack([points_array(m.points) for m in batch])
-        motion = MocapMotion(names, positions, info.frame_rate_hz, batch[0].kind, info.source_file, info.terms,
-                             _finite_or_none(info.subject_mass_kg), _finite_or_none(info.subject_height_m))
+
+        def motion_of(rows) -> MocapMotion:
+            return MocapMotion(names, rows, info.frame_rate_hz, batch[0].kind, info.source_file, info.terms,
+                               _finite_or_none(info.subject_mass_kg), _finite_or_none(info.subject_height_m))
+
         try:
-            # Clip constants (floor, pelvis correction, heel offsets) come from the first batch, so
-            # later batches continue the same landmarks instead of re-estimating them.
-            landmarks = HumanLandmarks.from_motion(motion, calibration=self.calibration)
+            # Clip constants (floor, pelvis correction, heel offsets) come from the clip's first
+            # calibration_s, whatever the batches (a replay is then estimated the same every run),
+            # and later batches continue the same landmarks instead of re-estimating them.
+            if self.calibration is None:
+                first = HumanLandmarks.from_motion(motion_of(positions[:calibration_frames]))
+                self.calibration = first.extras.get("calibration")
+            landmarks = HumanLandmarks.from_motion(motion_of(positions), calibration=self.calibration)
         except RetargetError as exc:
             self.get_logger().error(f"clip '{info.clip_id}': {exc}", throttle_duration_sec=5.0)
             return
-        if self.calibration is None:
-            self.calibration = landmarks.extras.get("calibration")
         if self.estimator is None:
             params = (self.fitted.rescaled(landmarks.height_m, landmarks.mass_kg) if self.fitted is not None
                       else HumanModelParams.default(landmarks.height_m, landmarks.mass_kg))
