@@ -13,6 +13,7 @@ human_zmp_estimator:
   ros__parameters:
     human_params: ""        # fitted YAML (config/humans/NAME.yaml); empty: anthropometric defaults
     filter_cutoff_hz: 4.0   # acceleration gain -3 dB (see human_model.DEFAULT_CUTOFF_HZ)
+    calibration_s: 1.0      # the clip's first seconds that fix its constants (floor, pelvis, heels): replays agree
 
 kinematic_mapper:
   ros__parameters:
