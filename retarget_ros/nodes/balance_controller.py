@@ -12,7 +12,6 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from retarget_msgs.msg import BalanceDebug, ClipInfo
 from retarget_msgs.msg import RobotMotion as RobotMotionMsg
@@ -59,11 +58,9 @@ class BalanceControllerNode(Node):
         for key in robot_io.TICK_PARTS:
             msg_type, topic = robot_io.STATE_TOPICS[key]
             self.create_subscription(msg_type, topic, lambda m, k=key: self._on_part(k, m), CONTROL)
-        self.create_subscription(Odometry, robot_io.ODOM, self._on_odom, CONTROL)
         self.create_subscription(RobotMotionMsg, "/stable_motion", self._on_motion, LATCHED)
         self.lock = threading.Lock()
         self.pending: dict[int, dict] = {}
-        self.odom: Odometry | None = None
         self.controller: BalanceController | None = None
         self.motion = None
         self.answered: dict[int, JointState] = {}
@@ -93,9 +90,6 @@ class BalanceControllerNode(Node):
         self.perf_pub.publish(info)
         self.get_logger().info(f"performing '{motion.clip}': {motion.frame_count} frames, {self.n_total} ticks")
 
-    def _on_odom(self, msg: Odometry) -> None:
-        self.odom = msg
-
     # --- one tick ------------------------------------------------------------------------------------
     def _on_part(self, key: str, msg) -> None:
         stamp = robot_io.stamp_key(msg.header.stamp)
@@ -120,7 +114,7 @@ class BalanceControllerNode(Node):
         if self.start_tick is None:
             self.start_tick = status.tick
         k = status.tick - self.start_tick
-        meas = robot_io.decode_state(parts, self.robot, self.odom)
+        meas = robot_io.decode_state(parts, self.robot)
         if meas.fallen or k >= self.n_total:
             self._finish(meas)
             return

@@ -34,8 +34,10 @@ STATE_TOPICS = {
     "right": (WrenchStamped, WRENCH["right"]), "zmp": (PointStamped, ZMP), "odom": (Odometry, ODOM),
     "status": (SimStatus, STATUS),
 }
-# The set of messages the controller needs for one tick.
-TICK_PARTS = ("joints", "imu", "left", "right", "zmp", "status")
+# The set of messages the controller gathers for one tick. The odometry (the simulator's true
+# pelvis: the performance figures and the ground_truth diagnostic) is one of them: taking the latest
+# one instead made a tick read the previous tick's pelvis or its own, as the messages happened to come.
+TICK_PARTS = ("joints", "imu", "left", "right", "zmp", "odom", "status")
 
 
 def motion_from_msg_or_log(msg, logger, topic: str = "/stable_motion"):
@@ -120,8 +122,10 @@ class Measurement:
     zmp_margin: float = float("nan")  # the bridge's, at the simulator's sole poses (figures only)
 
 
-def decode_state(parts: dict, robot, odom: Odometry | None = None) -> Measurement:
-    js, imu, status = parts["joints"], parts["imu"], parts["status"]
+def decode_state(parts: dict, robot) -> Measurement:
+    """The controller's Measurement from one tick's messages (``parts``: TICK_PARTS keys; without
+    'odom' the true pelvis position is None)."""
+    js, imu, status, odom = parts["joints"], parts["imu"], parts["status"], parts.get("odom")
     index = {n: i for i, n in enumerate(js.name)}
     order = [index[n] for n in robot.joint_names]
     q = np.asarray(js.position, float)[order]
