@@ -210,7 +210,9 @@ class DynamicOptions:
     # between poses. Planned ZMP inside (default/modern/salsa/walk) G1 99.4/92.7/65.9/98.4 ->
     # 99.4/93.1/65.8/99.5 %, Talos 99.6/94.7/87.9/100 -> 99.8/96.7/90.4/100 %. Sensitive: the same
     # rule at 0.985 / 0.995 of the leg gives means of 92.5 / 92.5 % over the 8 (92.3 off, 93.1 here),
-    # at 0.97 91.6 %; and the G1 modern dance's swing knee still flips at 6.8-7.0 s.
+    # at 0.97 91.6 %; and the G1 modern dance's swing knee still flips at 6.8-7.0 s. It is the second
+    # pass that gains: the first alone goes G1 modern 91.5 -> 78.4 %, Talos modern 94.2 -> 95.9 %,
+    # Talos salsa 67.6 -> 68.0 % (so with second_pass_below None, as in the walk preset, measure it).
     swing_within_reach: bool = True
     smooth_accel_above: float | None = None  # m/s^2 (off: measured worse, the leg re-fit adds spikes): frames whose output pelvis xy acceleration exceeds this are smoothed like unreached ones (None: off)
     smooth_pelvis_hz: float | None = None  # final zero-phase low-pass of the whole pelvis xy correction, legs re-fitted (off: the pelvis must cancel fast limb CoM motion)
