@@ -757,7 +757,7 @@ def _reachable_swing_targets(kin, target_pos: np.ndarray, target_R: np.ndarray, 
         return target_pos
     fraction = opt.reach_fraction
     out = target_pos.copy()
-    for k, bit in enumerate((1, 2)):
+    for k, bit in enumerate((LEFT, RIGHT)):
         swing = (np.asarray(support) & bit) == 0
         ankle_offset = np.einsum("tij,j->ti", target_R[k], kin.ankle_in_sole[k])
         v = target_pos[k] + ankle_offset - kin.hip_pos[k]
@@ -766,6 +766,14 @@ def _reachable_swing_targets(kin, target_pos: np.ndarray, target_R: np.ndarray, 
         far = swing & (n > r)
         out[k][far] = kin.hip_pos[k][far] + v[far] * (r / n[far])[:, None] - ankle_offset[far]
     return out
+
+
+def _leg_solve_targets(kin, q, setup: "_PassSetup", support, opt) -> np.ndarray:
+    """(2,T,3) sole positions the leg solves aim at this iteration: the setup's targets, riding
+    soles moved with the pelvis (_riding_targets), unreachable swing soles brought within reach
+    (_reachable_swing_targets)."""
+    ride = _riding_targets(setup.target_pos, setup.riding, q[:, 0:2], setup.pelvis_in, opt)
+    return _reachable_swing_targets(kin, ride, setup.target_R, support, opt)
 
 
 def _moving_end_pins(com: np.ndarray, rate_hz: float, opt) -> tuple:
@@ -1169,8 +1177,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
                         return None
                 t2 = time.perf_counter()
                 timings["com_solver"] += t2 - t1
-                ride_pos = _reachable_swing_targets(kin, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt),
-                                                    target_R, motion.support, opt)
+                ride_pos = _leg_solve_targets(kin, q, setup, motion.support, opt)
                 d, clamped, reach_mask = _resolution_step(kin, q, com_des, ride_pos, target_R, base_xy_to_local, leg_q,
                                                           leg_c, all_leg_q, lo, hi, opt, riding)
                 nd = row_norm(d)
@@ -1290,9 +1297,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
             smoothed = int(np.sum(w > 1e-3))
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, _reachable_swing_targets(kin, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt),
-                                                                 target_R, motion.support, opt),
-                                target_R, leg_q, leg_c, lo, hi, opt, riding)
+                _legs_only_step(kin, q, _leg_solve_targets(kin, q, setup, motion.support, opt), target_R, leg_q, leg_c,
+                                lo, hi, opt, riding)
         timings["resolution"] += time.perf_counter() - t0
 
     # ---- not in the paper: the per-frame resolution (step caps, reach limits, joint limits) leaves
@@ -1307,7 +1313,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
             q[:, 0:2] = pelvis_in + _lowpass(q[:, 0:2] - pelvis_in, rate, opt.smooth_pelvis_hz)
             for _ in range(3):
                 kin.evaluate(q)
-                _legs_only_step(kin, q, _riding_targets(target_pos, riding, q[:, 0:2], pelvis_in, opt), target_R, leg_q, leg_c,
+                _legs_only_step(kin, q, _leg_solve_targets(kin, q, setup, motion.support, opt), target_R, leg_q, leg_c,
                                 lo, hi, opt, riding)
         if opt.smooth_swing_hz:
             sup_codes = np.asarray(motion.support)

@@ -722,6 +722,10 @@ class StreamingZmpEstimator:
         self._count += 1
         if self._history is not None:
             self._history.append((row, t))
+            if len(self._history) > self.calibration_frames + 4 * self._W:
+                # no output yet long after calibration (incomplete frames): stop keeping rows for
+                # a catch-up, a long stream must not grow the estimator
+                self._history = None
 
     def reset(self) -> None:
         if self._buf is not None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 
-from .config import load_ros_params, resolve_named, unknown_keys
+from .config import load_ros_params, resolve_named
 from .errors import ConfigError
 
 
@@ -43,15 +43,12 @@ def _section(path, params: dict, name: str, options_type) -> dict:
 
 
 def load_preset(name_or_path: str) -> Preset:
-    from .balance.controller import default_gains
+    from .balance.controller import checked_gains
     from .dynamic_mapping import DynamicOptions
     from .lower_body import LowerBodyOptions
 
     path = resolve_named("presets", name_or_path)
     params = load_ros_params(path)
-    balance = dict(params.get("balance", {}) or {})
-    unknown = unknown_keys(balance, default_gains())
-    if unknown:
-        raise ConfigError(f"{path}: unknown balance gains {', '.join(unknown)} (see config/controllers/default.yaml)")
+    balance = checked_gains(dict(params.get("balance", {}) or {}), path)
     return Preset(path.stem, _section(path, params, "lower_body", LowerBodyOptions), balance,
                   _section(path, params, "dynamic", DynamicOptions))

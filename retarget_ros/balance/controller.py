@@ -89,14 +89,22 @@ def load_gains(path=None, node_name: str | None = None) -> dict:
 
     if path is None or Path(path).resolve() == _default_gain_path().resolve():
         return default_gains()
-    from ..config import load_ros_params, unknown_keys
+    from ..config import load_ros_params
+
+    gains = checked_gains(load_ros_params(path, node_name).get("balance", {}), path)
+    return merged(default_gains(), gains)
+
+
+def checked_gains(gains: dict, path) -> dict:
+    """``gains`` (a file's ``balance`` section) if every key, nested ones included, is a default
+    gain; else a ConfigError naming the file and the unknown keys' dotted paths."""
+    from ..config import unknown_keys
     from ..errors import ConfigError
 
-    gains = load_ros_params(path, node_name).get("balance", {})
     unknown = unknown_keys(gains, default_gains())
     if unknown:
         raise ConfigError(f"{path}: unknown balance gains {', '.join(unknown)} (see config/controllers/default.yaml)")
-    return merged(default_gains(), gains)
+    return gains
 
 
 def _R(q) -> np.ndarray:
