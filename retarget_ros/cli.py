@@ -14,13 +14,14 @@ from .errors import RetargetError
 
 def cmd_graph(args) -> int:
     from .graph_spec import graph_nodes
-    from .orchestrator import Graph, NodeDied, install_stop_signals
+    from . import stop_request
+    from .orchestrator import Graph, NodeDied
 
     nodes = graph_nodes(args.nodes.split(",") if args.nodes else None, source=args.source, robot=args.robot)
     # With the player in the graph its /clock is the graph's time, unless told otherwise.
     sim_time = args.use_sim_time if args.use_sim_time is not None else any(n.name == "mocap_player" for n in nodes)
     graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=sim_time, log_dir=args.log_dir)
-    install_stop_signals()
+    stop_request.install()
     print(f"starting {len(nodes)} nodes on ROS domain {graph.domain_id} (localhost only): "
           f"{', '.join(n.name for n in nodes)}", flush=True)
     from .tools.graph_probe import GraphProbe

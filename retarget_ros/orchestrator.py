@@ -19,6 +19,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import stop_request
 from .ros_env import ros_environment
 
 PR_SET_PDEATHSIG = 1
@@ -164,6 +165,7 @@ class Graph:
             deadline = time.monotonic() + timeout
             wanted = {n.name for n in self.nodes}
             while True:
+                stop_request.raise_if_requested()
                 self.raise_if_failed()
                 missing = wanted - probe.node_names()
                 if not missing:
@@ -192,6 +194,7 @@ class Graph:
         finishing = [n.name for n in self.nodes if n.finishes]
         with self._event:
             while True:
+                stop_request.raise_if_requested()
                 if self.failure is not None:
                     raise self.failure
                 if until is not None and until():
@@ -262,14 +265,3 @@ class Graph:
         self.stop()
 
 
-def install_stop_signals() -> threading.Event:
-    """SIGINT/SIGTERM set the returned event (the orchestrator then stops the graph in order)."""
-    stop = threading.Event()
-
-    def handler(signum, _frame):
-        stop.set()
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop

@@ -161,8 +161,13 @@ def test_sigterm_stops_graph_cleanly(synthetic_bag, domain_id, ros_env):
         if "all nodes discoverable" in line:
             break
     proc.send_signal(signal.SIGTERM)
-    rest = proc.stdout.read()
-    assert proc.wait(30) == 130, "".join(lines) + rest
+    try:
+        rest, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        rest, _ = proc.communicate()
+        pytest.fail("the orchestrator did not stop within 60 s of SIGTERM:\n" + "".join(lines) + rest)
+    assert proc.returncode == 130, "".join(lines) + rest
     assert "stopped: mocap_player (exit status 0), dynamic_mapping_service (exit status 0)" in rest, rest
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from ..config import PACKAGE_ROOT
 from ..graph_spec import graph_nodes
-from ..orchestrator import Graph, NodeDied, install_stop_signals
+from .. import stop_request
+from ..orchestrator import Graph, NodeDied
 from .graph_probe import GraphProbe
 
 # The first 5 s of the CMU modern dance: G1 performs it without falling (the whole 9.4 s clip
@@ -100,7 +101,7 @@ def run_demo(args) -> int:
                         overrides={"mocap_player": {"rate": args.rate, "autostart": False}})
     # Replay convention: the player's /clock drives every node's ROS time (use_sim_time).
     graph = Graph(nodes, domain_id=args.domain_id, use_sim_time=True, log_dir=out / "logs")
-    install_stop_signals()
+    stop_request.install()
     progress = Progress()
     progress.say(f"{len(nodes)} nodes on ROS domain {graph.domain_id} (localhost only), clip {source}, robot {args.robot}")
     probe = recorder = writer = None
@@ -179,21 +180,21 @@ def _wait_for_topics(recorder, topics, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while any(t not in recorder.subscribed for t in topics) and time.monotonic() < deadline:
         recorder.poll()
-        threading.Event().wait(0.05)
+        stop_request.pause(0.05)
 
 
 def _drain(recorder, quiet_s: float = 0.5, timeout_s: float = 5.0) -> None:
     """Let in-flight messages reach the bag: until nothing arrived for quiet_s (bounded)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and time.monotonic() - recorder.last_message_time < quiet_s:
-        threading.Event().wait(0.1)
+        stop_request.pause(0.1)
 
 
 def _call_nakaoka(probe, kinematic_msg, publisher) -> dict:
     from retarget_msgs.srv import MapDynamic
 
     client = probe.node.create_client(MapDynamic, "/map_dynamic")
-    if not client.wait_for_service(timeout_sec=10):
+    if not probe.wait_for_service(client, 10):
         return {"message": "service unavailable"}
     req = MapDynamic.Request(motion=kinematic_msg, zmp_method="nakaoka")
     resp = probe.wait_future(client.call_async(req), 300, "/map_dynamic")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import threading
 
+from .. import stop_request
 from ..ros_env import apply_ros_environment
 
 # Probes closed without destroying their DDS participant (see GraphProbe.close); the process must
@@ -52,7 +53,7 @@ class GraphProbe:
         if self._thread is None:
             self.executor.spin_once(timeout_sec=timeout_s)
         else:
-            threading.Event().wait(timeout_s)
+            stop_request.pause(timeout_s)
 
     def wait_until(self, cond, timeout_s: float, what: str, poll_s: float = 0.02) -> None:
         """For conditions with no event in rclpy (discovery, matching): look until cond() holds."""
@@ -70,7 +71,7 @@ class GraphProbe:
 
         client = self.node.create_client(Trigger, service)
         try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
+            if not self.wait_for_service(client, timeout_s):
                 raise RuntimeError(f"service {service} not available after {timeout_s:.0f} s")
             result = self.wait_future(client.call_async(Trigger.Request()), timeout_s, service)
             if not result.success:
@@ -79,12 +80,20 @@ class GraphProbe:
         finally:
             self.node.destroy_client(client)
 
+    def wait_for_service(self, client, timeout_s: float) -> bool:
+        """client.wait_for_service, but a stop request ends the wait (rclpy's sleeps through it)."""
+        try:
+            self.wait_until(client.service_is_ready, timeout_s, "service")
+        except TimeoutError:
+            return False
+        return True
+
     def wait_future(self, future, timeout_s: float, what: str):
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         if self._thread is None:
             self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        if not done.wait(0 if self._thread is None else timeout_s):
+        if not stop_request.wait_event(done, 0 if self._thread is None else timeout_s):
             raise RuntimeError(f"{what} did not answer within {timeout_s:.0f} s")
         return future.result()
 
