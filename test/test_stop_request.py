@@ -9,10 +9,13 @@ import sys
 import textwrap
 
 
-def _start(body: str) -> subprocess.Popen:
-    script = textwrap.dedent("""
+def _start(body: str, watchdog_s: float | None = None) -> subprocess.Popen:
+    # everything the signal may meet is set before "ready"
+    watchdog = "" if watchdog_s is None else f"stop_request.STOP_WATCHDOG_S = {watchdog_s!r}"
+    script = textwrap.dedent(f"""
         import sys, threading
         from retarget_ros import stop_request
+        {watchdog}
         stop_request.install()
         print("ready", flush=True)
     """) + textwrap.dedent(body)
@@ -45,11 +48,10 @@ def test_sigterm_is_raised_at_the_next_wait_and_not_inside_other_code():
 
 def test_a_stop_that_hangs_ends_with_the_stacks_after_the_watchdog():
     proc = _start("""
-        stop_request.STOP_WATCHDOG_S = 0.5
         def stuck_forever():
             threading.Event().wait()  # a wait that never looks at the stop request
         stuck_forever()
-    """)
+    """, watchdog_s=0.5)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 1, out
