@@ -67,12 +67,17 @@ def add_support_args(ap: argparse.ArgumentParser) -> None:
                     help="lower_body.LowerBodyOptions.heading_rate_fraction (default: the option's)")
     ap.add_argument("--leg-velocity-fraction", type=float, default=None,
                     help="lower_body.LowerBodyOptions.leg_velocity_fraction (default: the option's)")
+    ap.add_argument("--pivot-rate-min", type=float, default=None,
+                    help="pivots.PivotOptions.rate_min (rad/s; 0: pivots kept in the actor motion; default: the option's)")
 
 
 def kinematic_options(args):
     """KinematicOptions with the support and lower-body options given on the command line."""
     from retarget_ros.kinematic_mapping import KinematicOptions
+    from dataclasses import replace
+
     from retarget_ros.lower_body import LowerBodyOptions
+    from retarget_ros.pivots import PivotOptions
     from retarget_ros.support_phases import SupportOptions
 
     support = SupportOptions()
@@ -85,7 +90,10 @@ def kinematic_options(args):
         lower.heading_rate_fraction = args.heading_rate_fraction
     if args.leg_velocity_fraction is not None:
         lower.leg_velocity_fraction = args.leg_velocity_fraction
-    return KinematicOptions(support=support, lower=lower)
+    options = KinematicOptions(support=support, lower=lower)
+    if args.pivot_rate_min is not None:
+        options.pivots = replace(options.pivots or PivotOptions(), rate_min=args.pivot_rate_min) if args.pivot_rate_min > 0 else None
+    return options
 
 
 def main() -> int:

@@ -9,7 +9,13 @@ Stages (timed in ``report.timing_s``):
    torso/head/hand rotations; zero-phase low-pass at ``options.filter_hz`` (8 Hz: mocap jitter
    would become huge robot accelerations); optional resampling to ``options.rate_hz``.
 2. ``support``: support phases + actor footprints (support_phases.detect_support) from the
-   UNFILTERED heel and toe landmarks (the peaks of height and speed matter there).
+   UNFILTERED heel and toe landmarks (the peaks of height and speed matter there). Then (not in
+   the paper, ``options.pivots``; None: off) a turn on a supporting foot (a pirouette) is taken
+   out of the whole actor motion and the support detected again (pivots.find_pivots): a robot
+   sole cannot spin on the floor. Measured on the whole CMU modern dance at 100 Hz: velocity
+   violations G1 10 -> 0, Talos 149 -> 50 (with ``heading_rate_fraction`` 0.8 as well: 13),
+   planned multibody ZMP inside G1 93.1 -> 93.7 %, Talos 96.7 -> 99.0 %; the salsa, FunctionalWalk
+   and the demo clip have no pivot and are unchanged.
 3. ``lower``: Eqs. 2-5 and the leg IK (lower_body.map_lower_body).
 4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body), then (not in the paper,
    ``upper_filter_hz`` 5 Hz, None: off) a zero-phase low-pass of those joint angles: the
@@ -49,6 +55,7 @@ from .lower_body import (
     map_lower_body,
 )
 from .nearest_rotation import nearest_rotations
+from .pivots import PivotOptions, YawTransform, find_pivots
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .support_phases import SupportOptions, SupportResult, detect_support
@@ -76,6 +83,7 @@ class KinematicOptions:
     rate_hz: float | None = None  # resample the actor motion to this rate first (None: as is)
     filter_hz: float | None = 8.0  # zero-phase low-pass (Butterworth, 2nd order) of the actor landmarks; None: off
     upper_filter_hz: float | None = 5.0  # zero-phase low-pass of the upper-body joint angles after the IK (not in the paper; None: off)
+    pivots: PivotOptions | None = field(default_factory=PivotOptions)  # turns on a supporting foot taken out of the actor motion (retarget_ros.pivots; None: off)
     verify: bool = True  # whole-body FK checks for the report
     clip: str = ""
 
@@ -108,6 +116,8 @@ class KinematicReport:
     stance_tilt_max_rad: float = 0.0
     swing_below_floor_max_m: float = 0.0  # deepest sole corner of a swing foot below the floor
     swing_below_floor_frames: int = 0  # frames with a swing sole corner more than SWING_FLOOR_TOL_M below it
+    pivot_frames: int = 0  # frames whose turn on a supporting foot was taken out of the actor (KinematicOptions.pivots)
+    pivot_turn_removed_rad: float = 0.0  # the robot's heading at the end against the actor's
     heading_limited_frames: int = 0  # pelvis heading off the actor's (> lower_body.HEADING_FOLLOWED_RAD): turning faster than the hip yaw joints allow
     heading_lag_max_rad: float = 0.0
     swing_yaw_limited_frames: int = 0  # swing frames whose heading relative to the pelvis was slowed to the hip yaw rate
@@ -134,7 +144,8 @@ class KinematicReport:
                 f"pelvis lowered {self.pelvis_lowered_frames} (max {1000 * self.pelvis_lowered_max_m:.0f} mm), "
                 f"moved {self.pelvis_fixed_frames} (max {1000 * self.pelvis_fix_max_m:.0f} mm, {self.pelvis_fix_max_rad:.2f} rad), "
                 f"slide {1000 * self.stance_slide_max_m:.2f} mm, floor {1000 * self.stance_height_max_m:.2f} mm, "
-                f"tilt {self.stance_tilt_max_rad:.2f} rad, heading slowed {self.heading_limited_frames} "
+                f"tilt {self.stance_tilt_max_rad:.2f} rad, pivots taken out {self.pivot_frames} "
+                f"({self.pivot_turn_removed_rad:.2f} rad), heading slowed {self.heading_limited_frames} "
                 f"(max {self.heading_lag_max_rad:.2f} rad), swing yaw slowed {self.swing_yaw_limited_frames}, "
                 f"legs slowed {self.velocity_limited_frames}, "
                 f"not followed {self.not_followed_frames}, swing below floor {1000 * self.swing_below_floor_max_m:.0f} mm "
@@ -245,16 +256,23 @@ def _apply_side_by_side(arrays: list, columns, rotations: bool = False) -> list:
     return [None if a is None else next(parts).reshape((len(block),) + np.shape(a)[1:]) for a in arrays]
 
 
-def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, columns):
+def _map_actor_columns(lower: HumanLowerBody, upper: HumanUpperBody, columns):
     """The actor with ``columns`` ((T, N) -> (T', N), column by column) applied to every position
     trajectory and, element-wise, to every rotation one (re-orthonormalised after)."""
+    return _map_actor(lower, upper, lambda arrays: _apply_side_by_side(arrays, columns),
+                      lambda arrays: _apply_side_by_side(arrays, columns, rotations=True))
+
+
+def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, positions_fn, rotations_fn):
+    """The actor with ``positions_fn`` applied to the list of its position trajectories and
+    ``rotations_fn`` to the list of its rotation ones (each list -> list, None kept None)."""
     contacts = lower.contact_points or {}
     hand_R = upper.hand_R or {}
     positions = (list(lower.sole_pos.values()) + [lower.pelvis_pos] + [x for v in contacts.values() for x in v]
                  + list(upper.shoulder.values()) + list(upper.elbow.values()) + list(upper.wrist.values()))
     rotations = list(lower.foot_R.values()) + [lower.pelvis_R] + list(hand_R.values()) + [upper.torso_R, upper.head_R]
-    P = iter(_apply_side_by_side(positions, columns))
-    Rr = iter(_apply_side_by_side(rotations, columns, rotations=True))
+    P = iter(positions_fn(positions))
+    Rr = iter(rotations_fn(rotations))
     # rebuilt in the order the lists were filled
     sole = {f: next(P) for f in lower.sole_pos}
     pelvis = next(P)
@@ -274,7 +292,13 @@ def _map_actor(lower: HumanLowerBody, upper: HumanUpperBody, columns):
 def filter_actor(lower: HumanLowerBody, upper: HumanUpperBody, rate: float, cutoff: float):
     """Zero-phase low-pass of every actor trajectory (positions; rotations element-wise, then
     re-orthonormalised): mocap jitter would otherwise become large accelerations of the robot."""
-    return _map_actor(lower, upper, lambda block: lowpass(block, rate, cutoff))
+    return _map_actor_columns(lower, upper, lambda block: lowpass(block, rate, cutoff))
+
+
+def turn_actor(lower: HumanLowerBody, upper: HumanUpperBody, tf: YawTransform):
+    """The actor moved frame by frame by ``tf`` (pivots.find_pivots)."""
+    return _map_actor(lower, upper, lambda arrays: [tf.points(a) for a in arrays],
+                      lambda arrays: [tf.rotations(a) for a in arrays])
 
 
 def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray:
@@ -289,7 +313,7 @@ def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray
     t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
     # element-wise linear interpolation of the rotations, re-orthonormalised: equal to slerp to
     # second order for the small frame-to-frame rotations of mocap (vectorised, fast)
-    lo, up = _map_actor(lower, upper, lambda block: _resample_pos(block, t_old, t_new))
+    lo, up = _map_actor_columns(lower, upper, lambda block: _resample_pos(block, t_old, t_new))
     z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(2)])
     return lo, up, z
 
@@ -326,6 +350,16 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
 
     t0 = time.perf_counter()
     sup = detect_support(lower_raw.sole_pos, lower_raw.foot_R, rate, o.support, source, lower_raw.contact_points)
+    pivots = None
+    if o.pivots is not None:
+        pivots = find_pivots(lower_h.sole_pos, lower_h.foot_R, lower_h.pelvis_R, sup.support, rate, o.pivots)
+        if not pivots.identity:
+            # the robot's soles cannot spin on the floor: the turn is taken out of the actor
+            lower_raw, _ = turn_actor(lower_raw, upper_h, pivots)
+            lower_h, upper_h = turn_actor(lower_h, upper_h, pivots)
+            zxy = pivots.points(zxy)
+            sup = detect_support(lower_raw.sole_pos, lower_raw.foot_R, rate, o.support, source,
+                                 lower_raw.contact_points)
     timing["support"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -408,6 +442,11 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     rep.double_support_fraction = float(np.mean(sup.support == 3))
     rep.bridged_flight_frames = sup.bridged_frames
     rep.notes = list(sup.notes)
+    if pivots is not None and not pivots.identity:
+        rep.pivot_frames = int(pivots.pivot_frames.sum())
+        rep.pivot_turn_removed_rad = pivots.removed_rad
+        rep.notes.append(f"turns on a supporting foot taken out in {rep.pivot_frames} frames (the robot's soles cannot "
+                         f"spin on the floor): it ends {pivots.yaw[-1]:+.2f} rad from the actor's heading")
     if low.step_clamped_footprints:
         rep.notes.append(f"{low.step_clamped_footprints} footprints placed closer to the other foot than Eq. 2 gives "
                          "(the actor's stance is wider/longer than the robot's legs allow)")

@@ -85,7 +85,7 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   swing foot out of reach gives way instead of pulling the pelvis down (the salsa's kicks lowered
   it 14 cm). G1 planned multibody ZMP inside: modern dance 66.3 -> 69.7 %, FunctionalWalk
   74.6 -> 84.3 %, salsa 56.6 -> 57.2 %; Talos within 2 % either way.
-* ``heading_rate_fraction`` (off by default, 0.8 measured): the hip yaw joints turn only so fast
+* ``heading_rate_fraction`` (0.8; None: off): the hip yaw joints turn only so fast
   (Talos 3.87 rad/s; the CMU pirouette turns the actor's pelvis at 8 rad/s over a planted foot),
   so the pelvis heading follows the actor's at most this fraction of the slower yaw joint's
   v_max (filters.rate_limited_path), footprints are placed relative to that heading, a re-footing
@@ -97,7 +97,13 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   Talos salsa stance slide 10.1 -> 5.4 mm, floor 9.8 -> 2.9 mm), but planned multibody ZMP inside
   on the modern dance G1 91.5 -> 86.1 %, Talos 94.2 -> 83.9 % (fall times G1 5.71 -> 5.70 s, Talos
   6.12 -> 6.36 s), and on the 120 Hz modern-dance slice of the tests (Talos) the stance slide
-  0.8 -> 40 mm (the pelvis fix then moves nothing); hence off until that is understood.
+  0.8 -> 40 mm (the pelvis fix then moves nothing). Those costs came from the pirouette itself:
+  since it is taken out of the actor (kinematic_mapping.KinematicOptions.pivots) the option is on.
+  Pivots out, without -> with it (bench_kinematic_limits, bench_real_clips): velocity violations
+  G1 modern / salsa 0 / 10 -> 0 / 7, Talos 50 / 494 -> 13 / 315; stance slide Talos salsa
+  10.1 -> 5.2 mm, G1 salsa 1.5 -> 4.0 mm; planned multibody ZMP inside G1 modern 93.7 -> 94.2 %,
+  salsa 65.8 -> 66.7 %, Talos modern 99.0 -> 99.7 %, salsa 90.4 -> 90.8 %; the test slice's
+  Talos slide 0.7 -> 0.1 mm; FunctionalWalk and the demo clip unchanged.
   ``heading_stance_band`` (rule 3 there, off): the planted feet's yaw ranges bound the heading at
   every stance frame; Talos modern 72 -> 42 violations, but salsa stance slide 5.4 -> 103 mm.
 * ``short_stance_move_s`` (off by default, 0.1 s measured): a stance this short whose sole the
@@ -106,7 +112,8 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   adds it after the min-stance cleaning; out of the right leg's reach in the deep squat): stance
   slide 10.1 -> 8.2 mm, floor 9.8 -> 7.9 mm (the sole still drifts over the six frames, and the
   left foot's long stance after it slides 6.6 mm too), but planned multibody ZMP inside Talos
-  salsa 67.5 -> 65.7 % (all other clips and robots unchanged); hence off.
+  salsa 67.5 -> 65.7 % (all other clips and robots unchanged); hence off. (Measured with
+  ``heading_rate_fraction`` off; with it that stance is within reach: slide 1.0 mm.)
 * ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
   fraction of their velocity limits frame after frame (:func:`limit_leg_velocities`): the pelvis
   is re-solved with the planted legs so the stance soles stay (it lags the plan and catches up),
@@ -516,7 +523,7 @@ class LowerBodyOptions:
     smooth_swing_ramp_s: float = 0.2  # the swing angles are matched to the stance angles at lift-off / touch-down over this time
     swing_lift_sunk_soles: bool = False  # low-passed swing soles below the floor are raised back above it in Cartesian space (off: it costs planned ZMP; see _lift_sunk_swing_soles)
     swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
-    heading_rate_fraction: float | None = None  # e.g. 0.8: the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off, see the module doc for why)
+    heading_rate_fraction: float | None = 0.8  # the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off; see the module doc)
     short_stance_move_s: float | None = None  # e.g. 0.1: a stance this short the legs cannot meet is moved to where they put the sole (move_short_missed_stances; None: off, it costs planned ZMP)
     leg_velocity_fraction: float | None = None  # e.g. 1.0: leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off, see the module doc for why)
     heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)

@@ -715,7 +715,10 @@ def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real
     lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / CLIPS["salsa"][0]))
     zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
     robot = RobotModel.load("talos")
-    opts = KinematicOptions(clip="salsa", rate_hz=100.0)
+    from retarget_ros.lower_body import LowerBodyOptions
+
+    # with the pelvis heading rate-limited (the default) that stance is within reach
+    opts = KinematicOptions(clip="salsa", rate_hz=100.0, lower=LowerBodyOptions(heading_rate_fraction=None))
     off = map_kinematic(lm, robot, zmp, opts)
     on = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, short_stance_move_s=0.1)))
     assert off.lower.short_stances_moved == 0 and on.lower.short_stances_moved > 0
@@ -743,6 +746,28 @@ def test_swing_low_pass_sinks_the_walk_swing_and_the_cartesian_lift_raises_it(re
     assert lifted.lower.swing_lifted_frames > 0
     assert lifted.report.swing_below_floor_frames < 0.25 * sunk.report.swing_below_floor_frames
     assert lifted.report.velocity_limit_violations <= sunk.report.velocity_limit_violations
+
+
+def test_the_pirouette_is_taken_out_of_the_actor_and_the_hip_yaws_stay_near_their_rate(real_landmarks):
+    """The CMU modern dance turns on the ball of a loaded foot (5.0-5.9 s). Mapped with planted
+    soles, that turn went into the stance hip yaws (Talos: up to 10 x their velocity limit) and
+    one-frame re-footings. With the pivot taken out of the actor the robot faces another way after
+    it, and its feet stay on their footprints."""
+    if "modern_dance" not in real_landmarks:
+        pytest.skip("modern_dance missing")
+    lm, zmp = real_landmarks["modern_dance"]
+    robot = RobotModel.load("talos")
+    kept = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance", pivots=None))
+    res = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance"))
+    _check(res, robot, "modern_dance/talos pivots out")
+    rep = res.report
+    assert kept.report.pivot_frames == 0 and rep.pivot_frames > 50
+    assert rep.pivot_turn_removed_rad > 3.0  # most of the pirouette's turn
+    assert any("turns on a supporting foot taken out" in n for n in rep.notes)
+    assert rep.velocity_limit_violations < 0.5 * kept.report.velocity_limit_violations, (
+        rep.velocity_limit_violations, kept.report.velocity_limit_violations)
+    # and the robot ends facing away from the actor by what was taken out
+    assert abs(res.motion.footprints[-1].yaw - kept.motion.footprints[-1].yaw) > 1.0
 
 
 def test_rate_limited_path_keeps_rate_and_band_and_flags_what_it_cannot_meet():
@@ -808,10 +833,11 @@ def test_leg_joints_held_to_their_velocity_limits_and_the_slowed_frames_reported
     def leg_rate_ratio(res):
         return (np.abs(np.diff(res.motion.q_joints[:, legs], axis=0)) * 100.0 / robot.v_max[legs]).max()
 
-    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
-                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=1.0)))
-    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
-                        KinematicOptions(clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=None)))
+    # the heading rate limit (default) would slow the twist itself: off, to see the legs' limit
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(
+        clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=1.0, heading_rate_fraction=None)))
+    off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(
+        clip="twist", lower=LowerBodyOptions(leg_velocity_fraction=None, heading_rate_fraction=None)))
     assert leg_rate_ratio(off) > 1.3 and off.report.velocity_limited_frames == 0
     assert leg_rate_ratio(res) <= 1.0 + 1e-9 and res.report.velocity_limit_violations == 0
     rep = res.report
