@@ -22,10 +22,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import BAGS, report  # noqa: E402
 
-from retarget_ros.balance import CONTROLLERS, EXTENSIONS  # noqa: E402
+from retarget_ros.balance import CONTROLLERS, open_loop  # noqa: E402
 
 ON = {c: True for c in CONTROLLERS}
-OFF = {c: False for c in CONTROLLERS + EXTENSIONS}
+OFF = open_loop()
 DIRECTIONS = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
 TIMES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 

@@ -27,9 +27,9 @@ from _bench import BAGS, ROOT, report  # noqa: E402
 
 from retarget_ros.config import real_data_dir  # noqa: E402
 
-from retarget_ros.balance import CONTROLLERS, EXTENSIONS  # noqa: E402
+from retarget_ros.balance import open_loop  # noqa: E402
 
-OFF = {c: False for c in CONTROLLERS + EXTENSIONS}
+OFF = open_loop()
 
 
 def clip_sources() -> dict:

@@ -136,7 +136,10 @@ def _load_robot_motion(path: str):
 
 def cmd_perform(args) -> int:
     motion = _load_robot_motion(args.motion)
-    enabled = {k: not args.open_loop for k in ("pelvis_zmp", "orientation", "foot_impedance")}
+    from .balance import open_loop
+
+    # open loop: everything off; else the paper's three on and the extensions as the gains file says
+    enabled = open_loop() if args.open_loop else {k: True for k in ("pelvis_zmp", "orientation", "foot_impedance")}
     if args.offline:
         from .perform import perform
         from .robot_model import RobotModel

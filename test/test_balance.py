@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 
 from retarget_ros.balance import (BalanceController, FootImpedance, OrientationPI, PelvisZmpController,
-                                  default_gains, desired_normal_forces, load_gains)
+                                  default_gains, desired_normal_forces, load_gains, open_loop)
 from retarget_ros.footprint import DOUBLE, LEFT, RIGHT
 from retarget_ros.perform import perform, synthetic_step_motion, synthetic_sway_motion
 from retarget_ros.robot_model import RobotModel
 from retarget_ros.sim import SimRobot
+from retarget_ros.support_polygon import quat_to_matrix
 
 ALL_ON = {"pelvis_zmp": True, "orientation": True, "foot_impedance": True}
-ALL_OFF = {k: False for k in ALL_ON}
+ALL_OFF = open_loop()
 
 
 @pytest.fixture(scope="module")
@@ -352,6 +353,56 @@ def test_swing_guard_lifts_the_swing_leg_when_the_robot_rolls_towards_it(g1):
     print(f"right sole z under the pelvis: guard off {1e3 * sole_z[False]:.1f} mm, on {1e3 * sole_z[True]:.1f} mm,"
           f" shortfall {1e3 * (dbg['swing_guard']['height_planned'] - dbg['swing_guard']['height_measured']):.1f} mm")
     assert sole_z[True] - sole_z[False] > 0.008
+
+
+def test_swing_clearance_raises_only_a_sole_the_plan_puts_under_the_floor():
+    from retarget_ros.balance.orientation_pi import rpy_to_matrix
+    from retarget_ros.balance.swing_clearance import SwingClearance
+    from retarget_ros.support_polygon import lowest_corner_z
+
+    L, W = 0.2, 0.08
+    pitched = rpy_to_matrix([0.0, 0.19, 0.0])  # toe down
+    centre = np.array([0.0, 0.0, 0.003])
+    low = float(lowest_corner_z(centre[None], pitched[None], L, W)[0])
+    assert low < -0.01  # the toe corner under the floor
+    sc = SwingClearance(clearance_m=0.01)
+    assert abs(sc.raise_for(centre, pitched, 0.5, L, W) - (0.01 - low)) < 1e-12  # mid-swing: clearance above it
+    assert abs(sc.raise_for(centre, pitched, 0.0, L, W) + low) < 1e-12  # at lift-off: only back to the floor
+    assert sc.raise_for(centre + [0, 0, 0.1], pitched, 0.5, L, W) == 0.0  # held higher by the plan: untouched
+    assert sc.raise_for(centre, pitched, float("nan"), L, W) == 0.0  # not in a swing
+
+
+def test_swing_clearance_keeps_the_commanded_swing_sole_above_the_floor(g1):
+    """The step clip with its swing sole planned 1 cm under the floor at mid-swing: with the
+    extension the right leg's command puts the sole's lowest corner on the floor, without it under."""
+    from types import SimpleNamespace
+
+    from retarget_ros.support_polygon import lowest_corner_z
+
+    m = synthetic_step_motion(g1, swing_foot="right", lift=0.03)
+    swing = m.support == LEFT
+    m.right_foot_position = m.right_foot_position.copy()
+    m.right_foot_position[swing, 2] -= 0.04
+    k = int(np.flatnonzero(swing)[np.argmax(m.right_foot_position[swing, 2])])  # the planned peak, now -1 cm
+    t = k / m.rate_hz
+    chain = g1.leg_chain("right")
+    lowest = {}
+    for on in (False, True):
+        # the guard (its measured sole is above the plan here: no raise) makes the legs follow the targets
+        ctrl = BalanceController(g1, m, None, dict(ALL_OFF, swing_guard=True, swing_clearance=on))
+        des = ctrl.desired(t)
+        meas = SimpleNamespace(q_joints=des.q_joints, imu_quat=des.pelvis_quat, zmp=np.full(2, np.nan),
+                               feet={"left": (np.array([0, 0, g1.mass * 9.81]), np.zeros(3)), "right": (np.zeros(3), np.zeros(3))})
+        for i in range(60):  # the leg IK is warm-started, a few iterations per tick
+            cmd, dbg = ctrl.update(t + i * 1e-5, meas, 0.005)
+        chain.fk(cmd[ctrl.leg_idx["right"]])
+        p_rel, R_rel = chain.pose("sole")
+        R_p = quat_to_matrix(des.pelvis_quat)
+        p = des.pelvis_position + R_p @ p_rel
+        lowest[on] = float(lowest_corner_z(p[None], (R_p @ R_rel)[None], g1.foot_length, g1.foot_width)[0])
+    print(f"commanded swing sole's lowest corner: without {1e3 * lowest[False]:.1f} mm, with {1e3 * lowest[True]:.1f} mm")
+    assert lowest[False] < -0.009
+    assert abs(lowest[True]) < 1e-3
 
 
 def test_capture_point_term_brakes_a_pelvis_faster_than_planned():

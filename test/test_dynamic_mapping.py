@@ -519,7 +519,9 @@ def test_real_clip_end_to_end_g1(data_dir):
     assert r.kinematic.report.position_limit_violations == 0
     assert r.kinematic.report.stance_slide_max_m < 0.005 and r.kinematic.report.stance_height_max_m < 0.005
     assert not perf.fell and perf.zmp_inside_fraction >= 0.9
-    off = perform(dyn.motion, "g1", enabled={"pelvis_zmp": False, "orientation": False, "foot_impedance": False},
+    from retarget_ros.balance import open_loop
+
+    off = perform(dyn.motion, "g1", enabled=open_loop(),
                   control_rate_hz=200.0)
     assert perf.pelvis_rp_rms < 0.8 * off.pelvis_rp_rms
 

@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+
 REQUIRED = {"clip": str, "robot": str, "frames": int, "duration_s": float, "fell": bool,
             "zmp_in_support_fraction": float, "zmp_min_margin_m": float, "zmp_rms_error_m": float,
             "pelvis_rms_to_scaled_actor_m": float, "joint_limit_violations": int, "joint_velocity_violations": int,
@@ -46,6 +48,19 @@ def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
     zmp_stamps = [round(to_seconds(m.header.stamp), 6) for m in run["/human/zmp"]]
     assert len(frame_stamps) == len(run["/mocap/frames"]) == 600  # 5 s at the mocap's 120 Hz
     assert set(zmp_stamps) == frame_stamps and len(zmp_stamps) == 600
+    # /balance/debug, one message per control tick, says what each controller did
+    debug = run["/balance/debug"]
+    assert len(debug) >= 0.95 * len(run["/robot/joint_states"]) > 0, (len(debug), len(run["/robot/joint_states"]))
+    assert all(d.pelvis_zmp_enabled and d.orientation_enabled and d.foot_impedance_enabled for d in debug)
+    assert not any(d.swing_clearance_enabled or d.swing_guard_enabled or d.step_adjust_enabled for d in debug)
+    offsets = np.array([[d.pelvis_zmp_term.x, d.pelvis_zmp_term.y] for d in debug])
+    tilts = np.array([[d.orientation_term.x, d.orientation_term.y] for d in debug])
+    assert np.all(np.abs(offsets) <= 0.05 + 1e-9) and np.abs(offsets).max() > 1e-3  # acts, within max_offset
+    assert np.abs(tilts).max() > 1e-4
+    raises = np.array([[d.left_swing_clearance_raise, d.right_swing_clearance_raise] for d in debug])
+    assert np.all(raises >= 0.0)
+    margins = np.array([d.zmp_margin for d in debug])
+    assert np.mean(margins[np.isfinite(margins)] >= 0.0) >= 0.97
 
 
 def test_two_replays_of_a_bag_give_the_same_plan_and_performance(tmp_path, short_dance_bag, domain_id, ros_env):

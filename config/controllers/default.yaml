@@ -10,6 +10,7 @@
         foot_impedance: true
         swing_guard: false      # not in the paper, see swing_guard below
         step_adjust: false      # not in the paper, see step_adjust below
+        swing_clearance: false  # not in the paper, see swing_clearance below
       # Eq. 13: u = qdot_d - zmp_sign * kp * (p_d - p) + kq * (q_d - q), integrated into a pelvis
       # xy offset. zmp_sign +1 = the paper's sign: stable for kq > kp (cart-table model), best
       # dynamic behaviour in MuJoCo; -1 removes static ZMP offsets but only with slow gains
@@ -63,6 +64,17 @@
         ramp: 0.5               # of the swing over which the shift ramps in
         velocity_filter_tau: 0.05   # s
         freeze_after: 0.8       # the shift is held from this far into the swing (landing approach)
+      # Swing-sole floor clearance (not in the paper; retarget_ros/balance/swing_clearance.py): the
+      # commanded swing sole's lowest corner is raised to the floor (+ clearance_m x sin(pi progress))
+      # where the plan has it lower. Median fall time over 200/225/250/285/333 Hz, off -> on: G1 modern
+      # dance 5.77 -> 6.00 s, Talos 6.19 -> 6.25 s, Talos FunctionalWalk 0.74 -> 1.38 s (salsa, G1 walk
+      # unchanged); demo clip measured ZMP inside G1 99.8 -> 100.0 %, Talos 99.6 -> 99.5 % (RMS 46 -> 44 mm);
+      # walk preset Talos no fall at 2 of those 5 rates instead of 3. Off: with it the G1 demo clip
+      # pushed 20 N to the left at 2 s falls at 4.92 s (test_balance: survived without). clearance_m
+      # 0.01 (200 Hz): falls later still (G1 modern 6.45 s) but the demo clip G1 98.9 %, Talos 95.3 %.
+      swing_clearance:
+        clearance_m: 0.0        # m at mid-swing
+        release_tau: 0.1        # s: decay of a raise still held at the planned touch-down
       swing_guard:
         max_raise: 0.05         # m
         filter_tau: 0.02        # s: raise rate = shortfall / filter_tau

@@ -18,11 +18,16 @@ float64 right_foot_impedance_dz
 bool pelvis_zmp_enabled
 bool orientation_enabled
 bool foot_impedance_enabled
-# Extensions (not in the paper; off by default, on in the walk preset): the step_adjust footprint
-# offsets (x, y in m; z unused) and the swing_guard swing-sole raise (m), per foot.
+# Extensions (not in the paper; off by default, step_adjust and swing_guard on in the walk
+# preset): the step_adjust footprint offsets (x, y in m; z unused), the swing_guard
+# swing-sole raise (m) and the swing_clearance raise (m: the planned swing sole's lowest corner
+# brought up to the floor), per foot.
 geometry_msgs/Vector3 left_step_adjust_offset
 geometry_msgs/Vector3 right_step_adjust_offset
 float64 left_swing_guard_raise
 float64 right_swing_guard_raise
+float64 left_swing_clearance_raise
+float64 right_swing_clearance_raise
 bool step_adjust_enabled
 bool swing_guard_enabled
+bool swing_clearance_enabled

@@ -57,11 +57,18 @@ from .orientation_pi import (
 )
 from .pelvis_zmp import PelvisZmpController
 from .step_adjust import StepAdjust, swing_progress
+from .swing_clearance import SwingClearance
 from .swing_guard import SwingGuard
 
 GRAVITY = 9.81
 CONTROLLERS = ("pelvis_zmp", "orientation", "foot_impedance")  # the paper's (default on)
-EXTENSIONS = ("swing_guard", "step_adjust")  # not in the paper (default off)
+EXTENSIONS = ("swing_guard", "step_adjust", "swing_clearance")
+
+
+def open_loop() -> dict:
+    """The switches with every controller and extension off: the plan's joint angles are commanded
+    as they are (the extensions' defaults come from the gains file, so they are named too)."""
+    return {c: False for c in CONTROLLERS + EXTENSIONS}  # not in the paper (default off)
 
 
 def _default_gain_path():
@@ -172,6 +179,7 @@ class BalanceController:
         self.foot_impedance = FootImpedance(**g["foot_impedance"])
         self.swing_guard = SwingGuard(**g["swing_guard"])
         self.step_adjust = StepAdjust(**g["step_adjust"])
+        self.swing_clearance = SwingClearance(**g["swing_clearance"], ground_z=float(getattr(motion.zmp_desired, "ground_z", 0.0)))
         self._swing_progress = swing_progress(self._sup)
         self.ik_iterations = int(g["ik_iterations"])
         self.pelvis_source = str(g["pelvis_source"])
@@ -187,6 +195,7 @@ class BalanceController:
         self.foot_impedance.reset()
         self.swing_guard.reset()
         self.step_adjust.reset()
+        self.swing_clearance.reset()
         self._t_last: float | None = None
         self._q_leg = {f: self._qj[0, self.leg_idx[f]].copy() for f in FEET}
         self._hulls: dict = {}
@@ -399,6 +408,13 @@ class BalanceController:
             dbg["orientation"] = dict(self.orientation.last, measured=rpy_m[:2].copy(), desired=rpy_d[:2].copy())
         foot_pos = {f: des.foot_position[f].copy() for f in FEET}
         foot_R = {f: _R(des.foot_quat[f]) for f in FEET}
+        if self.enabled["swing_clearance"]:
+            raised = {f: self.swing_clearance.update(dt, f, not des.support & FOOT_BIT[f], foot_pos[f], foot_R[f],
+                                                     self._swing_progress[f][des.frame], self.robot.foot_length,
+                                                     self.robot.foot_width) for f in FEET}
+            for f in FEET:
+                foot_pos[f][2] += raised[f]
+            dbg["swing_clearance"] = raised
         if self.enabled["foot_impedance"]:
             fd = desired_normal_forces(self.weight, des.support, des.zmp, foot_pos["left"], foot_pos["right"])
             # landing control only: the force error drives a foot while it is planned in swing and

@@ -155,8 +155,11 @@ class BalanceControllerNode(Node):
             _vec(d.right_step_adjust_offset, list(off["right"][:2]) + [0.0])
         if "swing_guard" in dbg:
             d.left_swing_guard_raise, d.right_swing_guard_raise = (float(dbg["swing_guard"]["raise"][f]) for f in ("left", "right"))
+        if "swing_clearance" in dbg:
+            d.left_swing_clearance_raise, d.right_swing_clearance_raise = (float(dbg["swing_clearance"][f]) for f in ("left", "right"))
         d.step_adjust_enabled = bool(self.enabled.get("step_adjust", False))
         d.swing_guard_enabled = bool(self.enabled.get("swing_guard", False))
+        d.swing_clearance_enabled = bool(self.enabled.get("swing_clearance", False))
         self.debug_pub.publish(d)
 
     def _finish(self, meas) -> None:
