@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_real_clips.py [--robots g1,talos] [--clips default,modern,salsa,walk]
         [--support-motion-cutoff-hz 5] [--support-motion-window-s 0.08]   (support_phases.SupportOptions)
         [--heading-rate-fraction 0.8] [--leg-velocity-fraction 1.0]   (lower_body.LowerBodyOptions)
-        [--preset walk] [--control-rates 200,250,333]
+        [--preset walk] [--control-rates 200,250,333] [--consistent-measurements on|off]
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
 (the dynamic mapping's output, issue 6) and its median error to the desired ZMP, the pelvis RMS distance to the
@@ -96,6 +96,8 @@ def main() -> int:
     ap.add_argument("--control-rates", default="200",
                     help="comma-separated control rates (Hz); with several, a column gives the fall time at each "
                          "and its median (a falling performance is chaotic: single runs move by +-0.5 s)")
+    ap.add_argument("--consistent-measurements", choices=("on", "off"), default=None,
+                    help="sim param consistent_measurements (mujoco_robot.SIM_DEFAULTS; default: its default)")
     add_support_args(ap)
     args = ap.parse_args()
     from retarget_ros.perform import perform
@@ -104,14 +106,18 @@ def main() -> int:
 
     rates = [float(r) for r in args.control_rates.split(",")]
     gains = load_preset(args.preset).balance if args.preset else None
+    sim_params = None if args.consistent_measurements is None else {
+        "consistent_measurements": args.consistent_measurements == "on"}
     spread = {}
     rows = []
     for robot, clip, source in clip_runs(args.robots, args.clips):
         t0 = time.perf_counter()
-        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=True, preset=args.preset,
+        res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=False, preset=args.preset,
                                                           kinematic=kinematic_options(args), control_rate_hz=rates[0]))
-        off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=rates[0])
-        d, n, on = res.dynamic, res.nakaoka, res.performance
+        # the pipeline's performance (perform=True) is this one with the simulator's default params
+        on = perform(res.dynamic.motion, robot, gains=gains, control_rate_hz=rates[0], sim_params=sim_params)
+        off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=rates[0], sim_params=sim_params)
+        d, n = res.dynamic, res.nakaoka
         rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
                      n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
         note = f"{robot}, {clip}"
@@ -125,7 +131,8 @@ def main() -> int:
         if len(rates) > 1:
             falls = [on.fall_time if on.fell else None] + [
                 (lambda p: p.fall_time if p.fell else None)(perform(res.dynamic.motion, robot, gains=gains,
-                                                                      control_rate_hz=r)) for r in rates[1:]]
+                                                                      control_rate_hz=r, sim_params=sim_params))
+                for r in rates[1:]]
             whole = res.dynamic.motion.duration_s
             median = float(np.median([whole if f is None else f for f in falls]))
             spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"

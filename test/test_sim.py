@@ -152,3 +152,31 @@ def test_support_polygon_is_what_touches_the_floor():
     assert pivot[0] < -0.09  # the toe edge is 0.1 m ahead
     corners = grounded_corners(pivot_pos, pivot_q, L, W)[0]
     assert np.allclose(np.unique(np.round(corners[:, 0], 6)), [0.5 * L])
+
+
+def test_consistent_measurements(g1):
+    """consistent_measurements (default off): the same trajectory as without it for the same
+    commands, and every measurement at the instant of the joint state (equal to a fresh mj_forward
+    of that state); off, the foot wrenches/poses lag qpos by the last substep's integration."""
+    import mujoco
+
+    q0 = g1.q_initial()
+    sims = {c: SimRobot(g1, control_rate_hz=200, params={"consistent_measurements": c}) for c in (True, False)}
+    assert SimRobot(g1, control_rate_hz=200).params["consistent_measurements"] is False
+    for k in range(60):  # a sway that moves the load between the feet
+        cmd = q0[7:] + 0.05 * np.sin(0.1 * k)
+        for sim in sims.values():
+            sim.step(cmd)
+    on, off = sims[True], sims[False]
+    assert np.array_equal(on.data.qpos, off.data.qpos) and np.array_equal(on.data.qvel, off.data.qvel)
+    fresh = mujoco.MjData(on.model)
+    mujoco.mj_copyData(fresh, on.model, on.data)
+    mujoco.mj_forward(on.model, fresh)
+    assert np.array_equal(fresh.sensordata, on.data.sensordata)
+    assert np.array_equal(fresh.site_xpos, on.data.site_xpos)
+    assert not np.allclose(fresh.sensordata, off.data.sensordata)
+    # the sole site pose agrees with the one rebuilt from qpos only when consistent
+    pose_on = on.state().feet["left"].point
+    pose_off = off.state().feet["left"].point
+    assert np.allclose(pose_on, fresh.site_xpos[on._sole_site["left"]])
+    assert not np.allclose(pose_off, pose_on, atol=1e-9, rtol=0)

@@ -56,6 +56,17 @@
       # falls at 3.58 / 3.62 s. Talos: no fall at 3 of 5 rates (250, 285, 333 Hz; falls at 2.88 and
       # 3.04 s), was none (median fall 3.11 s). Lateral-only steps: G1 10 of 10 at 80-86 % inside,
       # Talos 1 of 5.
+      # These gains are tuned on the simulator's default (stale) measurements (sim param
+      # consistent_measurements off, retarget_ros/sim/mujoco_robot.py). With it on, this preset at
+      # 200/225/250/285/333 Hz (fall time, "-" no fall; measured ZMP inside at 200 Hz): G1
+      # -/-/-/3.47/3.54 s (68 %), Talos 2.42/2.96/3.34/2.62/2.48 s (47 %), against off G1 -/-/-/-/-
+      # (90 %), Talos 3.04/2.88/-/-/- s (38 %). Re-tuned for it on (bench/walk_consistent_measurements.yaml:
+      # foot_impedance rot_damping 60, max_angle 0.06, pelvis_zmp zmp_ramp_s 0.4, step_adjust gain
+      # 0.9): G1 -/-/-/-/- (89 %), Talos -/-/-/-/- (84 %); over 20 rates (200-400 Hz) no fall G1
+      # 18/20, Talos 18/20, against this preset off G1 19/20, Talos 7/20. Reproduce:
+      #   bench/bench_real_clips.py --clips walk --preset walk --control-rates 200,225,250,285,333
+      #     [--consistent-measurements on | --preset bench/walk_consistent_measurements.yaml
+      #     --consistent-measurements on]; bench/sweep_walk_gains.py for per-rate figures
       pelvis_source: odometry
       enabled:
         swing_guard: true

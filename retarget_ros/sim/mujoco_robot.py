@@ -19,7 +19,10 @@ Robot geoms collide with the floor only (no self-collision). Defaults (``SIM_DEF
 per robot in a ``sim:`` map of the robot YAML or with ``params``): a stiff position-controlled
 humanoid (kp = 30 x URDF effort Nm/rad, kv = 0.05 kp, armature 0.01) and stiff foot contacts
 (solref 4 ms: MuJoCo's default 20 ms lets a 5 cm wide G1 sole roll under load and the robot
-tips in single support); physics step <= 2 ms (500 Hz: 1 substep, 200 Hz: 3 substeps).
+tips in single support); physics step <= 2 ms (500 Hz: 1 substep, 200 Hz: 3 substeps). With the
+sim param ``consistent_measurements`` (off by default) every measurement is taken at the instant
+of the joint state (each control period ends with ``mj_forward``); off, the sensors, site/body
+poses and contacts are one physics step older than ``qpos``/``qvel`` (see ``SIM_DEFAULTS``).
 
 Sensor conventions (what :meth:`SimRobot.state` returns)
 -------------------------------------------------------
@@ -76,6 +79,16 @@ SIM_DEFAULTS: dict = {
     "contact_threshold_N": 5.0,  # a foot is in contact above max(this, 2 % of the weight)
     "fall_height_fraction": 0.6,  # fall when the base is below this fraction of its reset height
     "integrator": "implicitfast",
+    # every measurement at the instant of qpos/qvel: mj_step leaves the sensors (foot F/T, IMU),
+    # site/body poses and contacts at the last substep's forward pass, i.e. BEFORE its
+    # integration (one physics step older than qpos); on, each step ends with mj_forward (the
+    # same trajectory for the same commands, one more forward pass per control period). Off by
+    # default: the gains were tuned on the stale readings. On, controllers on (G1 unless noted):
+    # demo clip measured ZMP inside 99.8 -> 100.0 % (Talos 99.6 -> 99.7 %); the synthetic sway
+    # (500 Hz) ZMP RMS 6.6 -> 8.2 mm, pelvis RMS 1.2 -> 2.5 mm; demo clip + 20 N push left at 2 s
+    # survived at 200 Hz -> falls (225/250 Hz: falls -> falls/survives); FunctionalWalk with the
+    # walk preset worse unless re-tuned for it (bench/walk_consistent_measurements.yaml).
+    "consistent_measurements": False,
     "offscreen_size": [640, 480],
 }
 
@@ -193,6 +206,7 @@ class SimRobot:
         self.control_dt = 1.0 / self.control_rate_hz
         self.n_substeps = max(1, int(math.ceil(self.control_dt / float(self.params["max_physics_dt"]) - 1e-9)))
         self.physics_dt = self.control_dt / self.n_substeps
+        self._consistent = bool(self.params["consistent_measurements"])
         self.joint_names = list(robot.joint_names)
         self.nj = len(self.joint_names)
         self.spec = self._build_spec()
@@ -371,7 +385,9 @@ class SimRobot:
         return self.state()
 
     def step(self, joint_position_cmd, joint_velocity_cmd=None, feedforward_torque=None) -> None:
-        """Advance one control period with the PD targets (joint_names order)."""
+        """Advance one control period with the PD targets (joint_names order). With the sim param
+        ``consistent_measurements`` (default off) the period ends with ``mj_forward``, so that
+        :meth:`state` reads the sensors, poses and contacts at the new joint state."""
         m, d = self.model, self.data
         qc = np.asarray(joint_position_cmd, float)
         if joint_velocity_cmd is not None:
@@ -387,6 +403,11 @@ class SimRobot:
             d.xfrc_applied[self._push_body] = 0.0
             self._push_body = -1
         mujoco.mj_step(m, d, self.n_substeps)
+        if self._consistent:
+            # sensors, poses and contacts at the new qpos/qvel (the commands of this step held);
+            # mj_forward does not touch qacc_warmstart: the next mj_step, and so the trajectory,
+            # is the same as without it
+            mujoco.mj_forward(m, d)
         if self._push_steps_left == 0 and self._push_body >= 0:
             d.xfrc_applied[self._push_body] = 0.0
             self._push_body = -1
@@ -495,10 +516,11 @@ class SimRobot:
 
     def zmp_margin(self, state: SimState) -> float:
         """Signed distance (m) of ``state``'s measured ZMP to the polygon of its loaded soles, at the
-        simulator's sole poses: the figure perform() reports, for the bridge's status. (Sole poses
-        rebuilt from the joint states and the base would mix instants: MuJoCo's positions, sensors
-        included, are those before the last substep's integration, qpos is after; ~1 mm, which
-        decides whether a ZMP riding a sole edge is in or out.)"""
+        simulator's sole poses: the figure perform() reports, for the bridge's status. (With
+        ``consistent_measurements`` off, sole poses rebuilt from the joint states and the base would
+        mix instants: MuJoCo's positions, sensors included, are then those before the last substep's
+        integration, qpos is after; ~1 mm, which decides whether a ZMP riding a sole edge is in or
+        out.)"""
         left, right = state.feet["left"], state.feet["right"]
         support = (1 if state.contact["left"] else 0) | (2 if state.contact["right"] else 0)
         return float(signed_margin(state.zmp[None], left.point[None], matrix_to_quat(left.rotation)[None],
