@@ -583,7 +583,7 @@ class LowerBodyResult:
     velocity_moved_footprints: int = 0  # footprints moved to where a slowed swing landed (limit_leg_velocities)
 
 
-def _rot_z_all(yaw: np.ndarray) -> np.ndarray:
+def rot_z_all(yaw: np.ndarray) -> np.ndarray:
     """(T,3,3) rotations about z by the angles (T,)."""
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.zeros((len(yaw), 3, 3))
@@ -591,7 +591,7 @@ def _rot_z_all(yaw: np.ndarray) -> np.ndarray:
     return R
 
 
-def _heading(R: np.ndarray) -> np.ndarray:
+def headings(R: np.ndarray) -> np.ndarray:
     """(T,) heading of the x axes of rotations (T,3,3) projected on the ground."""
     return np.arctan2(R[:, 1, 0], R[:, 0, 0])
 
@@ -604,8 +604,8 @@ def _rate_limited_swing_heading(Rs: np.ndarray, heading: np.ndarray, a: int, R0,
     frame a+n), inside ``lim`` (widened to those two). Returns (rotations, frames slowed (n,),
     frames where even that cannot meet the landing (n,))."""
     n = len(Rs)
-    rel = _wrap(_heading(Rs) - heading[a:a + n])
-    ends = [None if R is None else float(_wrap(_heading(R[None])[0] - heading[t])) for R, t in ((R0, a - 1), (R1, a + n))]
+    rel = _wrap(headings(Rs) - heading[a:a + n])
+    ends = [None if R is None else float(_wrap(headings(R[None])[0] - heading[t])) for R, t in ((R0, a - 1), (R1, a + n))]
     known = [r for r in ends if r is not None]
     lo, hi = min([lim[0]] + known), max([lim[1]] + known)
     want = np.concatenate([[rel[0] if ends[0] is None else ends[0]], rel, [rel[-1] if ends[1] is None else ends[1]]])
@@ -616,7 +616,7 @@ def _rate_limited_swing_heading(Rs: np.ndarray, heading: np.ndarray, a: int, R0,
     path, bad = rate_limited_path(want, lower, upper, step)
     turn = path[1:-1] - rel
     slowed = np.abs(path[1:-1] - np.clip(rel, lo, hi)) > 1e-6
-    return np.einsum("tij,tjk->tik", _rot_z_all(turn), Rs), slowed, bad[1:-1] | bad[0] | bad[-1]
+    return np.einsum("tij,tjk->tik", rot_z_all(turn), Rs), slowed, bad[1:-1] | bad[0] | bad[-1]
 
 
 def _wrap(a):
@@ -964,7 +964,7 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             foot_R[f][frames] = Rs
 
     # the actor's pelvis orientation turned about the vertical onto the robot's heading
-    pelvis_R = np.einsum("tij,tjk->tik", _rot_z_all(pel_yaw - pel_yaw_actor), np.asarray(human.pelvis_R, float))
+    pelvis_R = np.einsum("tij,tjk->tik", rot_z_all(pel_yaw - pel_yaw_actor), np.asarray(human.pelvis_R, float))
     stance = {f: fp_idx[f] >= 0 for f in FEET}
     if o.plan_pelvis_height:
         pel, pelvis_R, need, band_empty = _planned_pelvis(robot, pelvis_scaled, pelvis_R, foot_pos, foot_R, stance,
@@ -1041,7 +1041,7 @@ def move_short_missed_stances(robot: RobotModel, res: LowerBodyResult, fp_idx: d
                 return max(float(np.max(np.hypot(*(pw[:, :2] - pos[:2]).T))), float(np.max(np.abs(pw[:, 2] - pos[2])))), pw, res.pelvis_R[ts] @ R
 
             before, pw, Rw = sole_errors(res.leg_q[f][ts], fp.position)
-            yaw = float(np.arctan2(np.mean(np.sin(_heading(Rw))), np.mean(np.cos(_heading(Rw)))))
+            yaw = float(np.arctan2(np.mean(np.sin(headings(Rw))), np.mean(np.cos(headings(Rw)))))
             pos = np.array([pw[:, 0].mean(), pw[:, 1].mean(), fp.position[2]])
             p_t, R_t = _sole_targets(res.pelvis_pos[ts], res.pelvis_R[ts], np.tile(pos, (len(ts), 1)),
                                      np.tile(rot_z(yaw), (len(ts), 1, 1)))
@@ -1170,7 +1170,7 @@ def limit_leg_velocities(robot: RobotModel, res: LowerBodyResult, stance: dict[s
             i = int(fp_idx[f][t])
             fp = res.footprints[i]
             frames = np.flatnonzero(fp_idx[f] == i)
-            yaw = float(_heading(soles[f][1])[0])
+            yaw = float(headings(soles[f][1])[0])
             pos = np.array([soles[f][0][0, 0], soles[f][0][0, 1], fp.position[2]])
             res.footprints[i] = Footprint(f, fp.start_frame, fp.end_frame, pos, yaw)
             res.foot_pos[f][frames] = pos

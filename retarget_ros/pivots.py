@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .footprint import DOUBLE, FEET, LEFT, RIGHT
+from .lower_body import headings, rot_z_all
 
 
 @dataclass
@@ -54,12 +55,6 @@ class YawTransform:
     def identity(self) -> bool:
         return not self.pivot_frames.any()
 
-    def _rz(self) -> np.ndarray:
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        R = np.zeros((len(self.yaw), 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
-        return R
-
     def points(self, p: np.ndarray | None) -> np.ndarray | None:
         """(T, 3) positions (or (T, 2) ground points) moved."""
         if p is None:
@@ -73,13 +68,12 @@ class YawTransform:
 
     def rotations(self, R: np.ndarray | None) -> np.ndarray | None:
         """(T, 3, 3) world-from-segment rotations turned."""
-        return None if R is None else np.einsum("tij,tjk->tik", self._rz(), np.asarray(R, float))
+        return None if R is None else np.einsum("tij,tjk->tik", rot_z_all(self.yaw), np.asarray(R, float))
 
 
 def foot_yaw(foot_R: np.ndarray) -> np.ndarray:
     """Unwrapped heading of the heel->toe axis (x) of (T, 3, 3) foot frames."""
-    R = np.asarray(foot_R, float)
-    return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    return np.unwrap(headings(np.asarray(foot_R, float)))
 
 
 def find_pivots(sole_pos: dict, foot_R: dict, pelvis_R: np.ndarray, support: np.ndarray, rate_hz: float,

@@ -792,13 +792,13 @@ def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
     with heading_rate_fraction the robot's heading is slowed (reported as not followed) and no hip yaw joint goes
     over its velocity limit, the stance feet stay on their footprints; without the limit the
     stance hip yaw joints follow the twist above their limit."""
-    from retarget_ros.lower_body import LowerBodyOptions, _rot_z_all
+    from retarget_ros.lower_body import LowerBodyOptions, rot_z_all
 
     robot = RobotModel.load("talos")
     lm, zmp, _ = walk(rate_hz=100.0)
     T = len(lm.positions["pelvis"])
     twist = 0.6 * np.sin(2 * np.pi * 2.0 * np.arange(T) / 100.0)
-    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", _rot_z_all(twist), lm.rotations["pelvis"])
+    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", rot_z_all(twist), lm.rotations["pelvis"])
     yaw_ids = [robot.leg_joint_ids[f][robot.leg_yaw_joint(f)[0]] for f in ("left", "right")]
 
     def yaw_rate_ratio(res):
@@ -821,13 +821,13 @@ def test_leg_joints_held_to_their_velocity_limits_and_the_slowed_frames_reported
     """The same twist at 7.5 rad/s with leg_velocity_fraction: no leg joint goes over its velocity
     limit, the frames where the legs were slowed are reported (and counted as not followed),
     and the stance soles stay on their footprints (the pelvis lags instead)."""
-    from retarget_ros.lower_body import LowerBodyOptions, _rot_z_all
+    from retarget_ros.lower_body import LowerBodyOptions, rot_z_all
 
     robot = RobotModel.load("talos")
     lm, zmp, _ = walk(rate_hz=100.0)
     T = len(lm.positions["pelvis"])
     twist = 0.6 * np.sin(2 * np.pi * 2.0 * np.arange(T) / 100.0)
-    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", _rot_z_all(twist), lm.rotations["pelvis"])
+    lm.rotations["pelvis"] = np.einsum("tij,tjk->tik", rot_z_all(twist), lm.rotations["pelvis"])
     legs = np.concatenate([robot.leg_joint_ids[f] for f in ("left", "right")])
 
     def leg_rate_ratio(res):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from retarget_ros.footprint import DOUBLE, RIGHT
+from retarget_ros.lower_body import rot_z_all
 from retarget_ros.pivots import PivotOptions, find_pivots, foot_yaw
 
 RATE = 100.0
@@ -12,14 +13,8 @@ T = 200
 
 
 def _rz(yaw: np.ndarray, pitch: float = 0.0) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.zeros((len(yaw), 3, 3))
-    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
-    if pitch:
-        cp, sp = np.cos(pitch), np.sin(pitch)
-        Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-        R = R @ Ry
-    return R
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    return rot_z_all(yaw) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
 
 
 def _pirouette(turn_rad: float = 3.0, rate_rad_s: float = 6.0):
