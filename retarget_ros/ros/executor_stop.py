@@ -20,6 +20,19 @@ def drain_callbacks(executor) -> None:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def close_unstarted_tasks(executor) -> None:
+    """Close the coroutines of the callbacks the executor had made ready but never ran (stopped
+    first, or cancelled in the drain): each would otherwise warn "coroutine
+    'Executor._make_handler.<locals>.handler' was never awaited" when collected, at the end of a
+    demo for instance. rclpy internals (``_tasks``, ``Task._handler``), read defensively."""
+    import inspect
+
+    for entry in list(getattr(executor, "_tasks", ()) or ()):
+        coro = getattr(entry[0], "_handler", None)
+        if inspect.iscoroutine(coro) and inspect.getcoroutinestate(coro) == inspect.CORO_CREATED:
+            coro.close()
+
+
 def stop_executor(executor) -> None:
     """Shut ``executor`` down and wait until none of its callbacks is running.
 
@@ -27,3 +40,4 @@ def stop_executor(executor) -> None:
     spin thread has been joined)."""
     executor.shutdown()
     drain_callbacks(executor)
+    close_unstarted_tasks(executor)
