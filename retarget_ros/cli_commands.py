@@ -120,7 +120,7 @@ def cmd_convert(args) -> int:
                 continue
             print(f"{src} -> {folder} ({dt:.1f} s): fell={metrics['fell']}, "
                   f"ZMP in support {metrics['zmp_in_support_fraction']}, "
-                  f"planned min margin {1000 * metrics['zmp_min_margin_m']:.1f} mm")
+                  f"planned min margin {1000 * metrics['planned_zmp_min_margin_m']:.1f} mm")
     return 1 if failures else 0
 
 

@@ -176,7 +176,7 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "fell": None if performance is None else bool(perf["fell"]),
         "fall_reason": perf.get("fall_reason", ""),
         "zmp_in_support_fraction": num(perf.get("zmp_in_support_fraction")),
-        "zmp_min_margin_m": num(dynamic.get("zmp_min_margin_m")),
+        "planned_zmp_min_margin_m": num(dynamic.get("zmp_min_margin_m")),
         "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
         "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),
         "zmp_rms_error_m": num(perf.get("zmp_rms_error_m")),

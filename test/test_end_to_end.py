@@ -9,7 +9,8 @@ import sys
 import numpy as np
 
 REQUIRED = {"clip": str, "robot": str, "frames": int, "duration_s": float, "fell": bool,
-            "zmp_in_support_fraction": float, "zmp_min_margin_m": float, "zmp_rms_error_m": float,
+            "zmp_in_support_fraction": float, "measured_zmp_min_margin_m": float, "zmp_rms_error_m": float,
+            "planned_zmp_in_support_fraction": float, "planned_zmp_min_margin_m": float,
             "pelvis_rms_to_scaled_actor_m": float, "joint_limit_violations": int, "joint_velocity_violations": int,
             "stance_foot_slide_max_m": float, "timings_s": dict}
 

@@ -206,7 +206,9 @@ def _call_nakaoka(probe, kinematic_msg, publisher) -> dict:
 
 SUMMARY_ROWS = [
     ("clip", "{}"), ("robot", "{}"), ("frames", "{}"), ("duration_s", "{:.2f} s"), ("fell", "{}"),
-    ("zmp_in_support_fraction", "{:.3f}"), ("zmp_min_margin_m", "{:.4f} m"), ("zmp_rms_error_m", "{:.4f} m"),
+    # performed (measured in the simulator) first, then the plan's multibody ZMP
+    ("zmp_in_support_fraction", "{:.3f}"), ("measured_zmp_min_margin_m", "{:.4f} m"), ("zmp_rms_error_m", "{:.4f} m"),
+    ("planned_zmp_in_support_fraction", "{:.3f}"), ("planned_zmp_min_margin_m", "{:.4f} m"),
     ("pelvis_rms_to_scaled_actor_m", "{:.4f} m"), ("pelvis_rms_to_scaled_actor_nakaoka_m", "{:.4f} m"),
     ("joint_limit_violations", "{}"), ("joint_velocity_violations", "{}"), ("stance_foot_slide_max_m", "{:.4f} m"),
 ]
