@@ -35,6 +35,18 @@ desired ZMP inside the support 94.5 % -> 99.8 % of the frames, measured ZMP insi
 ``merge_after_glide`` (off by default): merge the 1-3 frame swings the glide rule leaves; measured
 worse (merging two footprints into their mean makes stance frames unreachable, 15 mm slide).
 
+Short re-footings lengthened (``lengthen_short_swings``, on; not in the paper): a swing the glide
+and switch rules leave shorter than ``min_swing_s`` grows into the foot's neighbouring stances,
+a frame at a time on each side, where the other foot is down (:func:`_lengthen_short_swings`).
+A swing leg cannot get anywhere in 10-40 ms: the one-to-four-frame swings of the CMU pirouette's
+end gave the G1 swing hips 300-1100 rad/s^2 and the planned multibody ZMP metres of error; the
+Talos salsa's deep squat moved a foot 20 cm in a one-frame swing. Measured (bench_real_clips,
+bench_kinematic_limits; off -> on): planned multibody ZMP inside G1 modern 94.2 -> 95.5 %, salsa
+66.7 -> 71.0 %, Talos modern 99.7 -> 99.4 %, salsa 90.8 -> 91.4 %; velocity violations G1 salsa
+7 -> 0, Talos modern 13 -> 0, salsa 315 -> 209; stance slide Talos salsa 5.2 -> 1.4 mm, G1 salsa
+4.0 -> 1.5 mm; the demo clip and FunctionalWalk (default and walk preset) unchanged; fall times
+within 0.07 s.
+
 Jitter-proof speed (``motion_cutoff_hz``, off by default; 5 Hz with ``motion_window_s`` 0.08 s):
 the speed is the moving average of the NORM of the velocity, which mocap jitter raises (the CMU
 modern dance's left toe stays on the floor in 0-4.7 s but jitters +-2 cm at 20-40 Hz: 1-2 m/s, 5
@@ -98,6 +110,7 @@ class SupportOptions:
     motion_cutoff_hz: float | None = None  # cap the speed by that of the position low-passed at this (jitter-proof, 5.0; None: off, see the module doc)
     motion_window_s: float = 0.08  # ... at its largest within this either side (keeps the raw speed's lift-off timing)
     merge_after_glide: bool = False  # merge swings shorter than min_swing_s again after the glide rule (off: merging moves footprints, stance slide)
+    lengthen_short_swings: bool = True  # swings the glide / switch rules leave shorter than min_swing_s take frames of the foot's neighbouring stances where the other foot is down (see _lengthen_short_swings; False: as left)
 
 
 @dataclass
@@ -272,6 +285,11 @@ def detect_support(sole_pos: dict[str, np.ndarray], foot_rot: dict[str, np.ndarr
     switches = _insert_switch_double_support(contact, max(0, round(0.5 * o.switch_double_s * rate_hz)))
     if switches:
         notes.append(f"{switches} direct foot-to-foot switches given a double support of {o.switch_double_s:.2f} s")
+    if o.lengthen_short_swings:
+        lengthened = _lengthen_short_swings(contact, max(1, round(o.min_swing_s * rate_hz)))
+        if lengthened:
+            notes.append(f"{lengthened} swings shorter than {o.min_swing_s:.2f} s lengthened into the foot's stances "
+                         "(the other foot down meanwhile)")
     support = support_from_contacts(contact["left"], contact["right"])
     footprints: list[Footprint] = []
     for f in FEET:
@@ -312,6 +330,42 @@ def _insert_switch_double_support(contact: dict[str, np.ndarray], half: int) -> 
             arriving[max(c - half, start):c] = True
             n += 1
     return n
+
+
+def _lengthen_short_swings(contact: dict[str, np.ndarray], n_min: int) -> int:
+    """In place: a swing between two stances of a foot shorter than ``n_min`` frames (the glide and
+    switch rules make one-frame re-footings: a swing leg cannot get anywhere in 10 ms) grows into
+    those stances, a frame at a time on alternate sides, where the other foot is down (no flight
+    is made). A stance used up joins the swings on its two sides. Returns the swings lengthened."""
+    T = len(contact["left"])
+    count = 0
+    for f, g in (("left", "right"), ("right", "left")):
+        down, other = contact[f], contact[g]
+        changed = True
+        while changed:
+            changed = False
+            for a, b in runs(~down):
+                if a == 0 or b == T - 1 or b - a + 1 >= n_min:
+                    continue
+                grew = False
+                while b - a + 1 < n_min:
+                    step = False
+                    if a > 0 and down[a - 1] and other[a - 1]:
+                        a -= 1
+                        down[a] = False
+                        step = True
+                    if b - a + 1 < n_min and b < T - 1 and down[b + 1] and other[b + 1]:
+                        b += 1
+                        down[b] = False
+                        step = True
+                    if not step:
+                        break
+                    grew = True
+                if grew:
+                    count += 1
+                    changed = True
+                    break  # the runs changed: look again
+    return count
 
 
 def mean_yaw(R: np.ndarray) -> float:

@@ -83,3 +83,38 @@ def test_footprint_is_where_the_foot_was_seen_down():
         for fa, fb in zip(a, b):
             assert np.allclose(fa.position, fb.position)
     assert [f for f in with_ds.footprints if f.foot == "right"][-1].start_frame == 95
+
+
+def _mask(T, *ranges):
+    m = np.zeros(T, bool)
+    for a, b in ranges:
+        m[a:b] = True
+    return m
+
+
+def test_a_one_frame_refooting_is_lengthened_into_its_stances_while_the_other_foot_is_down():
+    from retarget_ros.support_phases import _lengthen_short_swings
+
+    T = 60
+    # left: stance, a one-frame swing at 30, stance; right down all along
+    c = {"left": _mask(T, (0, 30), (31, T)), "right": _mask(T, (0, T))}
+    assert _lengthen_short_swings(c, 8) == 1
+    swing = np.flatnonzero(~c["left"])
+    assert len(swing) == 8 and swing[0] == 26 and swing[-1] == 33  # grown on both sides alike
+    assert c["right"].all()  # the other foot untouched
+    # where the other foot is up, the swing cannot grow (that would be a flight)
+    c = {"left": _mask(T, (0, 30), (31, T)), "right": _mask(T, (28, T))}
+    _lengthen_short_swings(c, 8)
+    swing = np.flatnonzero(~c["left"])
+    assert swing[0] == 28 and len(swing) == 8
+    assert np.all(c["left"] | c["right"])
+    # a stance used up joins the swings beside it: a 2-frame stance between two one-frame swings
+    c = {"left": _mask(T, (0, 20), (21, 23), (24, T)), "right": _mask(T, (0, T))}
+    _lengthen_short_swings(c, 8)
+    runs_of_swing = np.flatnonzero(np.diff(np.concatenate([[1], c["left"].astype(int), [1]])) != 0)
+    assert len(runs_of_swing) == 2  # one swing left
+    assert (~c["left"]).sum() >= 8
+    # long swings and swings at the clip ends are left alone
+    c = {"left": _mask(T, (0, 10), (30, 59)), "right": _mask(T, (0, T))}
+    before = c["left"].copy()
+    assert _lengthen_short_swings(c, 8) == 0 and np.array_equal(c["left"], before)
