@@ -114,7 +114,7 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   left foot's long stance after it slides 6.6 mm too), but planned multibody ZMP inside Talos
   salsa 67.5 -> 65.7 % (all other clips and robots unchanged); hence off. (Measured with
   ``heading_rate_fraction`` off; with it that stance is within reach: slide 1.0 mm.)
-* ``leg_velocity_fraction`` (off by default, 1.0 measured): the leg joints are held to this
+* ``leg_velocity_fraction`` (1.0; None: off): the leg joints are held to this
   fraction of their velocity limits frame after frame (:func:`limit_leg_velocities`): the pelvis
   is re-solved with the planted legs so the stance soles stay (it lags the plan and catches up),
   a swing leg takes its planned angles as far as the speeds allow, and a swing that cannot land
@@ -130,8 +130,14 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   ~1 rad behind and the swings land far from their footprints (moved up to 20 cm). With
   ``heading_rate_fraction`` 0.8 as well (the heading planned within the yaw speed): Talos modern
   0 violations, slide / floor 1.6 / 1.6 mm, planned ZMP inside 84.8 %; salsa 0 violations,
-  10.3 / 30.5 mm, 64.2 %. Hence off. It costs ~5-25 s over the six runs (the exact box solve
-  of each slowed frame, _box_ls_exact).
+  10.3 / 30.5 mm, 64.2 %. Hence it was off. Those costs came from the pirouette and the
+  one-frame re-footings: with the pivots taken out of the actor (kinematic_mapping.KinematicOptions
+  .pivots) and short swings lengthened (support_phases.SupportOptions.lengthen_short_swings) only
+  the Talos salsa and walk still had violations (209 / 5), and the option takes them to 0 / 0
+  (stance slide 1.4 -> 4.4 / 0.1 mm, floor 0.9 -> 1.0 / 0.1 mm, planned multibody ZMP inside
+  91.4 -> 93.7 % / 100 -> 99.7 %; fall times within 0.03 s; every other run unchanged: no joint
+  there was over its limit), so it is on. It costs ~5-25 s over the six runs (the exact box solve
+  of each slowed frame, _box_ls_exact), only on clips with slowed frames.
   Where the violations come from (defaults, 100 Hz; Talos v_max hip yaw 3.87, hip roll / pitch
   5.8, knee 7.0, ankle pitch 5.8, ankle roll 4.8 rad/s): Talos modern, 145 of 149 are the hip
   yaw joints in the pirouette (5.26-5.80 s; reachable IK, no branch flip): the actor's pelvis
@@ -525,7 +531,7 @@ class LowerBodyOptions:
     swing_lift_sigma_s: float = 0.04  # Gaussian sigma (s) of the lift bump
     heading_rate_fraction: float | None = 0.8  # the pelvis heading, and a swing foot's relative to it, turn at most this x the hip yaw joint's velocity limit (None: off; see the module doc)
     short_stance_move_s: float | None = None  # e.g. 0.1: a stance this short the legs cannot meet is moved to where they put the sole (move_short_missed_stances; None: off, it costs planned ZMP)
-    leg_velocity_fraction: float | None = None  # e.g. 1.0: leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off, see the module doc for why)
+    leg_velocity_fraction: float | None = 1.0  # leg joints held to this x their velocity limit, frame after frame, the pelvis re-solved so stance soles stay (limit_leg_velocities; None: off; see the module doc)
     heading_stance_band: bool = False  # ... and a planted foot's yaw joint range bounds the heading at every stance frame (off: measured worse on the salsa, see the module doc)
 
 

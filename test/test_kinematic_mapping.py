@@ -718,7 +718,8 @@ def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real
     from retarget_ros.lower_body import LowerBodyOptions
 
     # with the pelvis heading rate-limited (the default) that stance is within reach
-    opts = KinematicOptions(clip="salsa", rate_hz=100.0, lower=LowerBodyOptions(heading_rate_fraction=None))
+    opts = KinematicOptions(clip="salsa", rate_hz=100.0,
+                            lower=LowerBodyOptions(heading_rate_fraction=None, leg_velocity_fraction=None))
     off = map_kinematic(lm, robot, zmp, opts)
     on = map_kinematic(lm, robot, zmp, replace(opts, lower=replace(opts.lower, short_stance_move_s=0.1)))
     assert off.lower.short_stances_moved == 0 and on.lower.short_stances_moved > 0
@@ -757,8 +758,12 @@ def test_the_pirouette_is_taken_out_of_the_actor_and_the_hip_yaws_stay_near_thei
         pytest.skip("modern_dance missing")
     lm, zmp = real_landmarks["modern_dance"]
     robot = RobotModel.load("talos")
-    kept = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance", pivots=None))
-    res = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance"))
+    from retarget_ros.lower_body import LowerBodyOptions
+
+    # the legs' velocity limit (default) would hide what the pivot does to the hip yaws: off in both
+    lower = LowerBodyOptions(leg_velocity_fraction=None)
+    kept = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance", pivots=None, lower=lower))
+    res = map_kinematic(lm, robot, zmp, KinematicOptions(clip="modern_dance", lower=lower))
     _check(res, robot, "modern_dance/talos pivots out")
     rep = res.report
     assert kept.report.pivot_frames == 0 and rep.pivot_frames > 50
@@ -806,9 +811,9 @@ def test_fast_pelvis_twist_is_slowed_to_the_hip_yaw_rate_and_reported():
         return np.abs(np.diff(q, axis=0)).max() * 100.0 / robot.v_max[yaw_ids].min()
 
     res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
-                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=0.8)))
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=0.8, leg_velocity_fraction=None)))
     off = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz),
-                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=None)))
+                        KinematicOptions(clip="twist", lower=LowerBodyOptions(heading_rate_fraction=None, leg_velocity_fraction=None)))
     assert yaw_rate_ratio(off) > 1.3
     assert yaw_rate_ratio(res) < 1.0
     rep = res.report
