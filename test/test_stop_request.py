@@ -8,6 +8,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 
 def _start(body: str, watchdog_s: float | None = None) -> subprocess.Popen:
     # everything the signal may meet is set before "ready"
@@ -20,8 +22,24 @@ def _start(body: str, watchdog_s: float | None = None) -> subprocess.Popen:
         print("ready", flush=True)
     """) + textwrap.dedent(body)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    assert proc.stdout.readline().strip() == "ready"
+    _started.append(proc)
+    first = proc.stdout.readline().strip()
+    assert first == "ready", first
     return proc
+
+
+_started: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_process_left():
+    """A failed assertion must not leave a stuck child behind (one that never got its signal)."""
+    yield
+    while _started:
+        proc = _started.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
 
 
 def test_sigterm_is_raised_at_the_next_wait_and_not_inside_other_code():
