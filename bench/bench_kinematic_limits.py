@@ -1,8 +1,8 @@
 """The kinematic mapping against the robot's limits, per robot and real clip, one table.
 
     .venv/bin/python bench/bench_kinematic_limits.py [--robots g1,talos] [--clips modern,salsa,walk]
-        [--heading-rate-fraction 0.8]   (lower_body.LowerBodyOptions.heading_rate_fraction; default: the option's)
-        [--leg-velocity-fraction 1.0]   (lower_body.LowerBodyOptions.leg_velocity_fraction; default: the option's)
+        [--heading-rate-fraction 0]     (lower_body.LowerBodyOptions.heading_rate_fraction; 0: off; default: the option's, 0.8)
+        [--leg-velocity-fraction 0]     (lower_body.LowerBodyOptions.leg_velocity_fraction; 0: off; default: the option's, 1.0)
         [--pivot-rate-min 2.0]          (pivots.PivotOptions.rate_min; 0: pivots kept; default: the option's)
         [--support-motion-cutoff-hz 5]  (support_phases.SupportOptions.motion_cutoff_hz; default: the option's)
 

@@ -64,9 +64,9 @@ def add_support_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--support-motion-window-s", type=float, default=None,
                     help="support_phases.SupportOptions.motion_window_s (default: the option's)")
     ap.add_argument("--heading-rate-fraction", type=float, default=None,
-                    help="lower_body.LowerBodyOptions.heading_rate_fraction (default: the option's)")
+                    help="lower_body.LowerBodyOptions.heading_rate_fraction (0: off; default: the option's, 0.8)")
     ap.add_argument("--leg-velocity-fraction", type=float, default=None,
-                    help="lower_body.LowerBodyOptions.leg_velocity_fraction (default: the option's)")
+                    help="lower_body.LowerBodyOptions.leg_velocity_fraction (0: off; default: the option's, 1.0)")
     ap.add_argument("--pivot-rate-min", type=float, default=None,
                     help="pivots.PivotOptions.rate_min (rad/s; 0: pivots kept in the actor motion; default: the option's)")
 
