@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .footprint import DOUBLE, FEET, LEFT, RIGHT
+from .footprint import FEET, FOOT_BIT
 from .lower_body import headings, rot_z_all
 
 
@@ -95,12 +95,13 @@ def find_pivots(sole_pos: dict, foot_R: dict, pelvis_R: np.ndarray, support: np.
         return (angle[hi] - angle[lo]) / span
 
     rate = {f: windowed_rate(yaw[f]) for f in FEET}
+    prev_rate = {f: np.roll(rate[f], 1) for f in FEET}  # at frame t-1 (frame 0 never steps)
     # the body turns with the foot: a foot twisting under a steady pelvis (or its frame flipping
     # in mocap) is no pivot, and the pelvis relative to the foot is kept either way
     pelvis_rate = windowed_rate(foot_yaw(pelvis_R))
     # per step t-1 -> t, the feet that support at both frames (a change of support foot keeps the
     # foot common to both): their mean turn, about the mean of their sole centres
-    on = {f: (support == DOUBLE) | (support == (LEFT if f == "left" else RIGHT)) for f in FEET}
+    on = {f: (support & FOOT_BIT[f]) > 0 for f in FEET}
     both = {f: np.zeros(T, bool) for f in FEET}
     for f in FEET:
         both[f][1:] = on[f][1:] & on[f][:-1]
@@ -108,12 +109,11 @@ def find_pivots(sole_pos: dict, foot_R: dict, pelvis_R: np.ndarray, support: np.
     held = count > 0
     weight = {f: np.where(held, both[f] / np.maximum(count, 1.0), 0.0) for f in FEET}
     turn = sum(weight[f] * np.diff(yaw[f], prepend=yaw[f][:1]) for f in FEET)
-    step_rate = sum(weight[f] * 0.5 * (rate[f] + np.roll(rate[f], 1)) for f in FEET)
+    step_rate = sum(weight[f] * 0.5 * (rate[f] + prev_rate[f]) for f in FEET)
     centre = np.zeros((T, 2))
     centre[1:] = sum(weight[f][1:, None] * sole_pos[f][:-1, :2] for f in FEET)
     # a foot held at both frames must pivot itself, and the same way as the other held one: with
     # one foot turning and the other planted, turning the world would drag the planted one
-    prev_rate = {f: np.roll(rate[f], 1) for f in FEET}
     flat = {f: np.abs(np.asarray(foot_R[f], float)[:, 2, 0]) < np.sin(o.max_pitch_rad) for f in FEET}
     for f in FEET:
         turning = (np.abs(rate[f]) > o.rate_min) & (np.abs(prev_rate[f]) > o.rate_min) \
@@ -123,21 +123,14 @@ def find_pivots(sole_pos: dict, foot_R: dict, pelvis_R: np.ndarray, support: np.
     step = np.where(held & body & (np.abs(step_rate) > o.rate_min), turn, 0.0)
     step[0] = 0.0
     step = _sustained_turns(step, o.min_turn_rad, max(1, int(round(o.gap_s * rate_hz))))
-    out_yaw = np.zeros(T)
-    offset = np.zeros((T, 2))
-    for t in range(1, T):
-        d = -step[t]
-        if d == 0.0:
-            out_yaw[t], offset[t] = out_yaw[t - 1], offset[t - 1]
-            continue
-        # the pivot of the step, where the transform so far puts it: the new turn is about it
-        c, s = np.cos(out_yaw[t - 1]), np.sin(out_yaw[t - 1])
-        p = centre[t]
-        pivot = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]]) + offset[t - 1]
-        cd, sd = np.cos(d), np.sin(d)
-        rel = offset[t - 1] - pivot
-        offset[t] = np.array([cd * rel[0] - sd * rel[1], sd * rel[0] + cd * rel[1]]) + pivot
-        out_yaw[t] = out_yaw[t - 1] + d
+    # Each step turns by d = -step about the pivot where the transform so far puts it,
+    # R(yaw_{t-1}) c + o_{t-1}: o_t = R(d) (o_{t-1} - pivot) + pivot = o_{t-1} + (I - R(d)) R(yaw_{t-1}) c.
+    # In complex numbers the offsets are then a cumulative sum.
+    out_yaw = np.cumsum(-step)
+    yaw_before = np.concatenate([[0.0], out_yaw[:-1]])
+    moved = (1.0 - np.exp(-1j * step)) * np.exp(1j * yaw_before) * (centre[:, 0] + 1j * centre[:, 1])
+    offset_c = np.cumsum(moved)
+    offset = np.column_stack([offset_c.real, offset_c.imag])
     frames = np.zeros(T, bool)
     frames[1:] = step[1:] != 0.0
     return YawTransform(out_yaw, offset, frames)

@@ -87,7 +87,7 @@ SIM_DEFAULTS: dict = {
     # demo clip measured ZMP inside 99.8 -> 100.0 % (Talos 99.6 -> 99.7 %); the synthetic sway
     # (500 Hz) ZMP RMS 6.6 -> 8.2 mm, pelvis RMS 1.2 -> 2.5 mm; demo clip + 20 N push left at 2 s
     # survived at 200 Hz -> falls (225/250 Hz: falls -> falls/survives); FunctionalWalk with the
-    # walk preset worse unless re-tuned for it (bench/walk_consistent_measurements.yaml).
+    # walk preset worse unless re-tuned for it (the re-tuned set and its command: config/presets/walk.yaml).
     "consistent_measurements": False,
     "offscreen_size": [640, 480],
 }
