@@ -86,6 +86,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     from .dynamic_mapping import DynamicOptions, map_dynamic
     from .human_skeleton import HumanLandmarks
     from .kinematic_mapping import KinematicOptions, map_kinematic
+    from .plan_windows import outside_windows, worst_windows
 
     o = options or PipelineOptions()
     say = progress or (lambda _msg: None)
@@ -125,6 +126,10 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     dyn = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method=o.zmp_method))
     timings["dynamic_mapping"] = time.perf_counter() - t
     say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")
+    windows = outside_windows(dyn.motion, robot_model, dyn.com_desired)
+    if windows:
+        say(f"{clip}: planned ZMP outside the support in {len(windows)} windows; the longest:\n"
+            + "\n".join(f"  {w.describe()}" for w in worst_windows(windows)))
 
     nak = None
     if o.compare_nakaoka:
@@ -143,7 +148,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
         timings["performance"] = time.perf_counter() - t
         say(f"{clip}: performance in MuJoCo: {perf.summary()}")
 
-    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings)
+    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings, windows)
     return ClipResult(clip, robot_model.name, metrics, motion, landmarks, human_zmp, kin, dyn, nak, perf)
 
 
@@ -162,9 +167,11 @@ def performance_figures(perf) -> dict:
 
 
 def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinematic: dict, dynamic: dict,
-                     nakaoka: dict | None, performance: dict | None, timings: dict) -> dict:
+                     nakaoka: dict | None, performance: dict | None, timings: dict,
+                     outside_windows: list | None = None) -> dict:
     """The metrics.json of a clip: the one definition, for ``convert`` and for the graph's report.
-    ``kinematic`` is KinematicReport.as_dict(); the others as dynamic_figures / performance_figures."""
+    ``kinematic`` is KinematicReport.as_dict(); the others as dynamic_figures / performance_figures;
+    ``outside_windows``: plan_windows.OutsideWindow list of the stable motion."""
     perf = performance or {}
     num = lambda v: None if v is None else float(v)  # noqa: E731
     return {
@@ -179,6 +186,7 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "planned_zmp_min_margin_m": num(dynamic.get("zmp_min_margin_m")),
         "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
         "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),
+        "planned_zmp_outside_windows": None if outside_windows is None else [w.as_dict() for w in outside_windows],
         "zmp_rms_error_m": num(perf.get("zmp_rms_error_m")),
         "measured_zmp_min_margin_m": num(perf.get("measured_zmp_min_margin_m")),
         "joint_tracking_rms_rad": num(perf.get("joint_tracking_rms_rad")),
@@ -197,11 +205,11 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
     }
 
 
-def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict) -> dict:
+def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict, outside_windows: list | None = None) -> dict:
     m = dyn.motion
     return assemble_metrics(clip, robot, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
                             None if nak is None else dynamic_figures(nak),
-                            None if perf is None else performance_figures(perf), timings)
+                            None if perf is None else performance_figures(perf), timings, outside_windows)
 
 
 def write_clip_outputs(result: ClipResult, out_dir: str | Path) -> Path:
