@@ -55,7 +55,7 @@ def clip_runs(robots: str, clips: str):
 
 def performed(p) -> str:
     state = f"falls at {p.fall_time:.2f} s" if p.fell else "no fall"
-    return f"{state}, {100 * p.zmp_inside_fraction:.1f} % ({100 * p.zmp_inside_1mm_fraction:.1f} % within 1 mm), {1e3 * p.zmp_rms:.0f} mm"
+    return f"{state}, {100 * p.zmp_inside_fraction:.1f} %, {1e3 * p.zmp_rms:.0f} mm"
 
 
 def add_support_args(ap: argparse.ArgumentParser) -> None:
@@ -135,7 +135,6 @@ def main() -> int:
         for tag, p in (("on", on), ("off", off)):
             report(f"clip_{clip}_{robot}_{tag}_fall_time", p.fall_time if p.fell else None, "s", note + " (none: no fall)")
             report(f"clip_{clip}_{robot}_{tag}_zmp_inside", 100 * p.zmp_inside_fraction, "%", note)
-            report(f"clip_{clip}_{robot}_{tag}_zmp_inside_1mm", 100 * p.zmp_inside_1mm_fraction, "%", note)
             report(f"clip_{clip}_{robot}_{tag}_zmp_rms", 1e3 * p.zmp_rms, "mm", note)
         if len(rates) > 1:
             falls = [on.fall_time if on.fell else None] + [

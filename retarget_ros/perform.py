@@ -81,7 +81,6 @@ class PerformResult:
     wall_time_s: float
     sim_time_s: float
     series: dict = field(default_factory=dict)
-    zmp_inside_1mm_fraction: float = float("nan")  # inside or within balance.metrics.SUPPORT_TOLERANCE_M
 
     @property
     def real_time_factor(self) -> float:
@@ -89,14 +88,13 @@ class PerformResult:
 
     def summary(self) -> str:
         f = f"FELL at {self.fall_time:.2f} s ({self.fall_reason})" if self.fell else "no fall"
-        return (f"{f}; ZMP inside {100 * self.zmp_inside_fraction:.1f} % ({100 * self.zmp_inside_1mm_fraction:.1f} % "
-                f"within 1 mm), min margin {1000 * self.min_margin:.1f} mm, "
+        return (f"{f}; ZMP inside {100 * self.zmp_inside_fraction:.1f} %, min margin {1000 * self.min_margin:.1f} mm, "
                 f"ZMP rms {1000 * self.zmp_rms:.1f} mm, joint rms {self.joint_rms:.4f} rad, pelvis rms "
                 f"{1000 * self.pelvis_rms:.1f} mm, pelvis roll/pitch rms {1000 * self.pelvis_rp_rms:.1f} mrad, "
                 f"RTF {self.real_time_factor:.1f}")
 
     def metrics(self) -> dict:
-        return {k: getattr(self, k) for k in ("fell", "fall_time", "fall_reason", "zmp_inside_fraction", "zmp_inside_1mm_fraction", "min_margin",
+        return {k: getattr(self, k) for k in ("fell", "fall_time", "fall_reason", "zmp_inside_fraction", "min_margin",
                                              "zmp_rms", "joint_rms", "pelvis_rms", "pelvis_rp_rms", "peak_normal_force", "control_rate_hz", "wall_time_s",
                                              "sim_time_s")} | {"real_time_factor": self.real_time_factor}
 
@@ -207,8 +205,7 @@ def perform(motion: RobotMotion, robot, gains: dict | None = None, enabled: dict
     return PerformResult(fell=fell_at is not None, fall_time=fell_at, fall_reason=reason, zmp_inside_fraction=inside,
                          min_margin=min_margin, zmp_rms=zmp_rms, joint_rms=joint_rms, pelvis_rms=pelvis_rms, pelvis_rp_rms=pelvis_rp_rms,
                          peak_normal_force={"left": float(np.max(fz[sl, 0])), "right": float(np.max(fz[sl, 1]))},
-                         control_rate_hz=control_rate_hz, wall_time_s=wall, sim_time_s=k_done * dt, series=series,
-                         zmp_inside_1mm_fraction=fig["zmp_in_support_within_1mm_fraction"])
+                         control_rate_hz=control_rate_hz, wall_time_s=wall, sim_time_s=k_done * dt, series=series)
 
 
 def entry(motion: RobotMotion, robot, moving_start: str = "auto", moving_end: str = "auto"):

@@ -162,8 +162,7 @@ def dynamic_figures(dyn) -> dict:
 def performance_figures(perf) -> dict:
     """A PerformResult's figures under the names the balance-controller node publishes."""
     return {"fell": perf.fell, "fall_reason": perf.fall_reason if perf.fell else "",
-            "zmp_in_support_fraction": perf.zmp_inside_fraction,
-            "zmp_in_support_within_1mm_fraction": perf.zmp_inside_1mm_fraction, "measured_zmp_min_margin_m": perf.min_margin,
+            "zmp_in_support_fraction": perf.zmp_inside_fraction, "measured_zmp_min_margin_m": perf.min_margin,
             "zmp_rms_error_m": perf.zmp_rms, "joint_tracking_rms_rad": perf.joint_rms}
 
 
@@ -184,7 +183,6 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "fell": None if performance is None else bool(perf["fell"]),
         "fall_reason": perf.get("fall_reason", ""),
         "zmp_in_support_fraction": num(perf.get("zmp_in_support_fraction")),
-        "zmp_in_support_within_1mm_fraction": num(perf.get("zmp_in_support_within_1mm_fraction")),
         "planned_zmp_min_margin_m": num(dynamic.get("zmp_min_margin_m")),
         "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
         "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),

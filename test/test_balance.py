@@ -605,16 +605,3 @@ def test_step_adjust_is_an_extension_off_by_default_and_on_in_the_walk_preset():
     assert "step_adjust" in EXTENSIONS and default_gains()["enabled"]["step_adjust"] is False
     p = load_preset("walk")
     assert p.balance["enabled"]["step_adjust"] is True and p.balance["pelvis_source"] == "odometry"
-
-
-def test_the_tolerant_inside_figure_counts_a_zmp_on_an_edge_contact_and_nothing_further():
-    """An edge contact's measured ZMP rides the edge: a margin of -0.5 mm counts within 1 mm, -2 mm
-    does not, and the strict figure counts neither; ticks without a margin are left out."""
-    from retarget_ros.balance.metrics import SUPPORT_TOLERANCE_M, tracking_figures
-
-    margin = np.array([0.01, -0.5 * SUPPORT_TOLERANCE_M, -2 * SUPPORT_TOLERANCE_M, np.nan])
-    zmp = np.zeros((4, 2))
-    fig = tracking_figures(zmp, zmp, margin, np.zeros((4, 3)))
-    assert fig["zmp_in_support_fraction"] == pytest.approx(1 / 3)
-    assert fig["zmp_in_support_within_1mm_fraction"] == pytest.approx(2 / 3)
-    assert fig["zmp_min_margin_m"] == pytest.approx(-2 * SUPPORT_TOLERANCE_M)

@@ -4,20 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-# The measured ZMP of a sole on an edge or a corner lies on that edge or corner: the support polygon
-# of the grounded corners is then a segment or a point, and the ZMP sits on its boundary to
-# within the force readings' rounding and the one-substep lag of the simulator's positions (sole
-# poses and sensors): G1 FunctionalWalk, walk preset, 10 % of the ticks within 0.51 mm outside,
-# none further. Counted inside within this distance too (zmp_in_support_within_1mm_fraction).
-SUPPORT_TOLERANCE_M = 0.001
-
 
 def tracking_figures(zmp_measured: np.ndarray, zmp_desired: np.ndarray, margin: np.ndarray,
                      joint_error: np.ndarray) -> dict:
     """Over the ticks with a measured ZMP (a foot loaded) and a margin: the fraction with the
-    measured ZMP inside the support polygon, the same within SUPPORT_TOLERANCE_M of it, the
-    smallest margin (m), the measured-vs-desired ZMP RMS (m); and the joint tracking RMS (rad) over
-    every tick. Arrays: (N,2), (N,2), (N,), (N,nj)."""
+    measured ZMP inside the support polygon, the smallest margin (m), the measured-vs-desired ZMP
+    RMS (m); and the joint tracking RMS (rad) over every tick. Arrays: (N,2), (N,2), (N,), (N,nj)."""
     zm = np.asarray(zmp_measured, float).reshape(-1, 2)
     zd = np.asarray(zmp_desired, float).reshape(-1, 2)
     margin = np.asarray(margin, float)
@@ -26,7 +18,6 @@ def tracking_figures(zmp_measured: np.ndarray, zmp_desired: np.ndarray, margin: 
     q_err = np.asarray(joint_error, float)
     return {
         "zmp_in_support_fraction": float(np.mean(margin[ok] >= 0.0)) if ok.any() else 0.0,
-        "zmp_in_support_within_1mm_fraction": float(np.mean(margin[ok] >= -SUPPORT_TOLERANCE_M)) if ok.any() else 0.0,
         "zmp_min_margin_m": float(np.min(margin[ok])) if ok.any() else float("nan"),
         "zmp_rms_error_m": float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan"),
         "joint_tracking_rms_rad": float(np.sqrt(np.nanmean(q_err ** 2))) if q_err.size else float("nan"),

@@ -170,7 +170,6 @@ class BalanceControllerNode(Node):
             "fell": bool(meas.fallen), "fall_reason": meas.fall_reason,
             "ticks": len(log["margin"]), "control_rate_hz": self.rate,
             "zmp_in_support_fraction": fig["zmp_in_support_fraction"],
-            "zmp_in_support_within_1mm_fraction": fig["zmp_in_support_within_1mm_fraction"],
             "measured_zmp_min_margin_m": fig["zmp_min_margin_m"],
             "zmp_rms_error_m": fig["zmp_rms_error_m"],
             "joint_tracking_rms_rad": fig["joint_tracking_rms_rad"],
@@ -183,8 +182,7 @@ class BalanceControllerNode(Node):
         self.perf_pub.publish(end)
         verdict = f"FELL ({meas.fall_reason})" if meas.fallen else "no fall"
         self.get_logger().info(f"performance of '{self.motion.clip}' done: {verdict}, ZMP inside support "
-                               f"{100 * metrics['zmp_in_support_fraction']:.1f}% "
-                               f"({100 * metrics['zmp_in_support_within_1mm_fraction']:.1f}% within 1 mm), ZMP RMS {1000 * metrics['zmp_rms_error_m']:.1f} mm")
+                               f"{100 * metrics['zmp_in_support_fraction']:.1f}%, ZMP RMS {1000 * metrics['zmp_rms_error_m']:.1f} mm")
 
 
 def _vec(v, xyz) -> None:

@@ -80,8 +80,7 @@ class Progress:
         elif m["stage"] == "performance":
             fell = m["metrics"]["fell"]
             self.say("performance: " + (f"FELL ({m['metrics']['fall_reason']})" if fell else "no fall") +
-                     f", ZMP inside support {100 * m['metrics']['zmp_in_support_fraction']:.1f}% "
-                     f"({100 * m['metrics'].get('zmp_in_support_within_1mm_fraction', float('nan')):.1f}% within 1 mm)")
+                     f", ZMP inside support {100 * m['metrics']['zmp_in_support_fraction']:.1f}%")
 
 
 def run_demo(args) -> int:
@@ -208,8 +207,7 @@ def _call_nakaoka(probe, kinematic_msg, publisher) -> dict:
 SUMMARY_ROWS = [
     ("clip", "{}"), ("robot", "{}"), ("frames", "{}"), ("duration_s", "{:.2f} s"), ("fell", "{}"),
     # performed (measured in the simulator) first, then the plan's multibody ZMP
-    ("zmp_in_support_fraction", "{:.3f}"), ("zmp_in_support_within_1mm_fraction", "{:.3f}"),
-    ("measured_zmp_min_margin_m", "{:.4f} m"), ("zmp_rms_error_m", "{:.4f} m"),
+    ("zmp_in_support_fraction", "{:.3f}"), ("measured_zmp_min_margin_m", "{:.4f} m"), ("zmp_rms_error_m", "{:.4f} m"),
     ("planned_zmp_in_support_fraction", "{:.3f}"), ("planned_zmp_min_margin_m", "{:.4f} m"),
     ("pelvis_rms_to_scaled_actor_m", "{:.4f} m"), ("pelvis_rms_to_scaled_actor_nakaoka_m", "{:.4f} m"),
     ("joint_limit_violations", "{}"), ("joint_velocity_violations", "{}"), ("stance_foot_slide_max_m", "{:.4f} m"),
