@@ -32,6 +32,7 @@ from scipy.linalg.lapack import dgesv  # np.linalg.solve's routine, minus its ch
 
 from .errors import ConfigError
 from .rowwise import row_max_abs, row_norm
+from .small_solve import transposed
 
 MAX_STEP = 0.3  # rad: largest joint change of one LM step
 TRIALS = 4  # damping increases (x10) tried before an iteration gives up
@@ -321,7 +322,7 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
                 handed[i] = (ep_i, er_i)
             break
         Jw = J[a] * w[a, :, None]
-        Jt = np.swapaxes(Jw, 1, 2)
+        Jt = transposed(Jw)
         JtJ = Jt @ Jw
         g = np.einsum("tki,tk->ti", Jw, w[a] * e[a])
         improved = np.zeros(len(a))

@@ -162,7 +162,7 @@ from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
-from .small_solve import solve_2x2, spd_solve
+from .small_solve import solve_2x2, spd_solve, transposed
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
@@ -628,7 +628,7 @@ class _Kinematics:
 
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
     """Solve J X = B per frame (T,6,6)\\(T,6,k) with a Tikhonov term (damping = lambda^2, scalar or (T,))."""
-    Jt = np.swapaxes(J, 1, 2)
+    Jt = transposed(J)
     H = Jt @ J
     diag = np.einsum("tii->ti", H)  # a writable view: the damping added in place, no (T,n,n) temporaries
     diag += np.asarray(damping, float).reshape(-1, 1)
@@ -680,11 +680,11 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         rhs -= np.einsum("tij,tj->ti", Jcl, W[k])
     # d = argmin |J_emb d - rhs|^2 + mu sum_k |r0_k - R_k d|^2: where a leg is locked at a limit
     # (or singular) the pelvis gives up CoM tracking rather than dragging the sole
-    Jt = np.swapaxes(J_emb, 1, 2)
+    Jt = transposed(J_emb)
     H = Jt @ J_emb + 1e-12 * np.eye(2)
     g = np.einsum("tij,tj->ti", Jt, rhs)
     for R, r0 in zip(Rs, r0s):
-        Rt = np.swapaxes(R, 1, 2)
+        Rt = transposed(R)
         H += opt.foot_priority * (Rt @ R)
         g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
     d = solve_2x2(H, g)

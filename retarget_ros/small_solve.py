@@ -52,6 +52,13 @@ def spd_solve(H: np.ndarray, B: np.ndarray) -> np.ndarray:
     return np.moveaxis(np.stack(Y), -1, 0)
 
 
+def transposed(J: np.ndarray) -> np.ndarray:
+    """(T, k, n) per-frame transposes of J (T, n, k) as a new array, for products with J: numpy's
+    matmul sees a stack times its own swapped view (J^T J) and calls BLAS syrk frame by frame,
+    about 4x slower than the general product on a copy (equal to rounding: syrk adds in another order)."""
+    return np.swapaxes(J, 1, 2).copy()
+
+
 def solve_2x2(H: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x (T, 2) with H x = b per frame, H (T, 2, 2) non-singular, b (T, 2): Cramer's rule."""
     a, c, e, f = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
