@@ -108,7 +108,7 @@ def _margins(points_xy: list, V: np.ndarray, flight: np.ndarray) -> list[np.ndar
     """signed_margins from the contact points and flight mask of _contact_points."""
     _, K, _ = V.shape
     i, j = _PAIRS if K == 8 else np.triu_indices(K, 1)
-    e = V[:, j] - V[:, i]  # (T, P, 2)
+    e = np.take(V, j, axis=1) - np.take(V, i, axis=1)  # (T, P, 2); np.take: V[:, j]'s values, 2x faster
     n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
     ln = row_norm(n)[..., None]
     edge_ok = ln[..., 0] > 1e-9
@@ -148,6 +148,7 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
     moved = np.isfinite(margin) & np.isfinite(p).all(axis=1) & (margin < margin_m)
     if not moved.any():
         return p, moved
+    bisect = []  # (frame, boundary point, to the centroid, hull vertices, inward edge normals)
     for t in np.flatnonzero(moved):
         hull = convex_hull(V[t])
         centroid = hull.mean(axis=0)
@@ -169,18 +170,36 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
         if _hull_margin(centroid, a, normals) <= margin_m:
             p[t] = centroid
             continue
-        lo, hi = 0.0, 1.0
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if _hull_margin(q + mid * to_c, a, normals) >= margin_m else (mid, hi)
-        p[t] = q + hi * to_c
+        bisect.append((t, q, to_c, a, normals))
+    if bisect:
+        _bisect_to_margin(p, bisect, margin_m)
     return p, moved
 
 
-def _hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> float:
-    """Distance of ``p`` inside a counter-clockwise convex polygon (k >= 3; negative outside)
-    given by its vertices (k, 2) and the inward unit normals (k, 2) of the edges from each."""
-    return float(np.min(np.einsum("ij,ij->i", normals, p[None] - vertices)))
+def _bisect_to_margin(p: np.ndarray, bisect: list, margin_m: float) -> None:
+    """pull_inside's last step for all its frames at once (a frame by frame loop of 40 steps
+    cost ~0.2 ms a frame): p[t] = q + s to_c with the least s (40 bisection steps in [0, 1]) whose
+    point is ``margin_m`` inside the polygon. The hulls are padded to one size by repeating their
+    first edge, which leaves each minimum over the edges as it is."""
+    k = max(len(b[3]) for b in bisect)
+    pad = lambda x: np.concatenate([x, np.repeat(x[:1], k - len(x), axis=0)])  # noqa: E731
+    frames = np.array([b[0] for b in bisect])
+    q, to_c = np.array([b[1] for b in bisect]), np.array([b[2] for b in bisect])
+    vertices, normals = np.array([pad(b[3]) for b in bisect]), np.array([pad(b[4]) for b in bisect])
+    lo, hi = np.zeros(len(frames)), np.ones(len(frames))
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        inside = _hull_margin(q + mid[:, None] * to_c, vertices, normals) >= margin_m
+        hi = np.where(inside, mid, hi)
+        lo = np.where(inside, lo, mid)
+    p[frames] = q + hi[:, None] * to_c
+
+
+def _hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Distance of ``p`` (..., 2) inside a counter-clockwise convex polygon (k >= 3; negative
+    outside) given by its vertices (..., k, 2) and the inward unit normals (..., k, 2) of the
+    edges from each (leading axes: one polygon per point)."""
+    return np.min(np.einsum("...ij,...ij->...i", normals, p[..., None, :] - vertices), axis=-1)
 
 
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
