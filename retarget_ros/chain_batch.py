@@ -82,6 +82,7 @@ class BatchChain:
         root = chain.root_from_universe  # universe -> chain root: every pose below is in the root frame
         self._R0 = root.rotation.copy()
         self._p0 = root.translation.copy()
+        self._root_at_universe = bool(np.array_equal(self._R0, np.eye(3)) and not self._p0.any())
         # per joint A, B, C and [placement translation | placement rotation @ axis | 0] (4, 3, 3):
         # R_parent times each gives what the joint adds (see joint_frames)
         self._blocks = np.zeros((self.n, 4, 3, 3))
@@ -124,6 +125,8 @@ class BatchChain:
         upto = self.n if upto is None else upto
         if base is None:
             Rs, ps = [np.broadcast_to(self._R0, (T, 3, 3))], [np.broadcast_to(self._p0, (T, 3))]
+        elif self._root_at_universe:  # products with the identity and a zero offset: skipped
+            Rs, ps = [base[0]], [base[1]]
         else:
             Rs, ps = [base[0] @ self._R0], [base[1] + np.einsum("tij,j->ti", base[0], self._p0)]
         axes = [None]
@@ -245,7 +248,10 @@ def solve_pose_one(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q
         M = place(model, data, fid)
         if root is not None:
             M = root * M
-        return np.concatenate((p_t - M.translation, log3(R_t.dot(M.rotation.T))))
+        e = np.empty(6)  # filled in place: np.concatenate costs more than the two parts
+        e[:3] = p_t - M.translation
+        e[3:] = log3(R_t.dot(M.rotation.T))
+        return e
 
     q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
     tol_p2, tol_r2 = tol_pos * tol_pos, tol_rot * tol_rot

@@ -650,7 +650,7 @@ ROT_WEIGHT = 0.3  # m/rad: sole orientation error weight vs position in the (loc
 def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding=None):
     """Leg responses A (T,6,2), foot corrections W (T,6) per leg and the pelvis step d (T,2).
 
-    ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit). Weighted,
+    ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit; None: all free). Weighted,
     damped least squares (position before orientation) so a locked joint costs orientation first.
     ``riding[k]`` (T,) in [0, 1]: the fraction of the pelvis step leg k's sole follows (1: the leg
     keeps its angles; a swing leg mid-swing: its foot must not hold the pelvis back).
@@ -660,7 +660,8 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
     wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])[None, :, None]
     A, W, Rs, r0s = [], [], [], []
     for k in range(2):
-        Jl = kin.Jf[k][:, :, leg_c[k]] * free[k][:, None, :]  # (T,6,6) sole w.r.t. its free leg joints
+        Jl = kin.Jf[k][:, :, leg_c[k]]  # (T,6,6) sole w.r.t. its free leg joints
+        Jl = Jl.copy() if free is None else Jl * free[k][:, None, :]
         Jlb = kin.Jf[k][:, :, :3] @ base_xy_to_local  # (T,6,2) sole w.r.t. pelvis xy
         e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
@@ -800,9 +801,8 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     joint-limit aware: leg joints that the step would push past a limit are locked and the step
     re-solved. Updates q in place; returns the pelvis shifts d (T, 2), the number of leg values
     still clamped and the (T,) mask of reach-limited frames."""
-    T = q.shape[0]
     err = _foot_errors(kin, target_pos, target_R)
-    free = [np.ones((T, 6)) for _ in range(2)]
+    free = None
     lo_k = [lo[6 * k:6 * k + 6] for k in range(2)]
     hi_k = [hi[6 * k:6 * k + 6] for k in range(2)]
     tol = 1e-6

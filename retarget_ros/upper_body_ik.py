@@ -142,7 +142,7 @@ def _arm_solve(chain, w_t, e_t, R_t, q, lo, hi, iters, o: UpperBodyOptions, smoo
             parts.append(pin.log3(R_t.dot(place(model, data, fh).rotation.T)))
             rows.append(jac(model, data, fh, LWA)[3:])
         r = np.concatenate(parts) * w_rows
-        A = np.vstack(rows) * w_col
+        A = np.concatenate(rows) * w_col  # np.vstack's values, minus its per-call wrapping
         if r.dot(r) < 1e-12:
             break
         At = A.T
