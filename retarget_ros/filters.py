@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import accumulate
+
 import numpy as np
 
 
@@ -41,26 +43,29 @@ def rate_limited_path(desired: np.ndarray, lower: np.ndarray, upper: np.ndarray,
     narrowing is always possible. Where the band is empty (the bounds ask for more than
     ``max_step`` per frame) its middle is taken and the frame flagged. Returns (path, infeasible (T,) bool)."""
     d = np.asarray(desired, float)
-    lo = np.broadcast_to(np.asarray(lower, float), d.shape).copy()
-    hi = np.broadcast_to(np.asarray(upper, float), d.shape).copy()
+    # the frame loops on Python floats (the same IEEE arithmetic): numpy scalars cost ~5x more a step
+    step = float(max_step)
     T = len(d)
-    for t in range(1, T):
-        lo[t] = max(lo[t], lo[t - 1] - max_step)
-        hi[t] = min(hi[t], hi[t - 1] + max_step)
-    for t in range(T - 2, -1, -1):
-        lo[t] = max(lo[t], lo[t + 1] - max_step)
-        hi[t] = min(hi[t], hi[t + 1] + max_step)
+    # forward then backward: lo[t] = max(lo[t], lo[t -+ 1] - step), hi[t] = min(hi[t], hi[t -+ 1] + step)
+    # (written out: builtin max / min calls cost twice as much; ties keep lo[t] / hi[t] as they do)
+    rise = lambda prev, x: prev - step if prev - step > x else x  # noqa: E731
+    fall = lambda prev, x: prev + step if prev + step < x else x  # noqa: E731
+
+    def narrowed(bound, reach):
+        forward = list(accumulate(np.broadcast_to(np.asarray(bound, float), d.shape).tolist(), reach))
+        return np.array(list(accumulate(reversed(forward), reach))[::-1], float)
+
+    lo, hi = narrowed(lower, rise), narrowed(upper, fall)
     empty = lo > hi
     mid = 0.5 * (lo[empty] + hi[empty])
     lo[empty] = hi[empty] = mid
-    out = np.empty(T)
+    out = [0.0] * T
     prev = None
-    for t in range(T):
-        a, b = lo[t], hi[t]
-        if prev is not None and not empty[t]:
-            a, b = max(a, prev - max_step), min(b, prev + max_step)
-        out[t] = prev = min(max(d[t], a), b) if a <= b else 0.5 * (a + b)
-    return out, empty
+    for t, (d_t, a, b, empty_t) in enumerate(zip(d.tolist(), lo.tolist(), hi.tolist(), empty.tolist())):
+        if prev is not None and not empty_t:
+            a, b = max(a, prev - step), min(b, prev + step)
+        out[t] = prev = min(max(d_t, a), b) if a <= b else 0.5 * (a + b)
+    return np.array(out, float), empty
 
 
 class RateFilter:

@@ -345,10 +345,18 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
     er = np.empty(Tn)
     lo, hi = chain.q_lower, chain.q_upper
     sinking = {}  # swing frame -> how far its sole ends below the target (re-solved after the loop)
+    kept = []  # frames that keep the batched pass's solution (written after the loop)
+    if first is not None:
+        on_target = first[3].tolist()
+        # the branch check of a frame after a kept one, for all frames at once (most frames are kept)
+        jump_from_kept = [np.inf] + row_max_abs(np.diff(first[0], axis=0)).tolist()
     for t in range(Tn):
-        if first is not None and first[3][t] and np.abs(first[0][t] - q).max() <= jump:
-            q, out[t], ep[t], er[t] = first[0][t], first[0][t], first[1][t], first[2][t]
-            continue
+        if first is not None and on_target[t]:
+            after_kept = bool(kept) and kept[-1] == t - 1
+            if (jump_from_kept[t] if after_kept else np.abs(first[0][t] - q).max()) <= jump:
+                q = first[0][t]
+                kept.append(t)
+                continue
         Rp = pelvis_R[t]
         p_t, R_t = targets[0][t], targets[1][t]
         q_prev = q
@@ -384,6 +392,8 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
                 q, ep[t], er[t] = first[0][t], first[1][t], first[2][t]
                 sinking.pop(t, None)
         out[t] = q
+    if kept:
+        out[kept], ep[kept], er[kept] = first[0][kept], first[1][kept], first[2][kept]
     if sinking:
         _resolve_sinking_swing(chain, out, ep, er, targets, pelvis_R, sinking, tol_pos, tol_rot, max_iter,
                                swing_rot_weight)
