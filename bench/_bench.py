@@ -62,6 +62,18 @@ def percentile(values, q: float) -> float:
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
+def use_package_from(checkout: str | None) -> None:
+    """Import retarget_ros from another checkout of the project (ahead of this one's, which this
+    module put first): a bench run in a subprocess for an A/B comparison of two checkouts."""
+    if not checkout:
+        return
+    sys.path.insert(0, str(Path(checkout).resolve()))
+    import retarget_ros
+
+    if not Path(retarget_ros.__file__).resolve().is_relative_to(Path(checkout).resolve()):
+        raise SystemExit(f"retarget_ros imported from {retarget_ros.__file__}, not from {checkout}")
+
+
 def bag_path(name: str) -> Path:
     p = Path(name)
     if p.exists():

@@ -11,11 +11,18 @@ leg kinematics alone, and the default (both on), with the largest joint differen
 default's output to the reference's. Then the leg IK of each clip's final targets, sequential
 (every frame warm-started from the one before) against batched
 (bench_kinematic_mapping.leg_ik_side_by_side).
+
+A/B of two checkouts: ``--against DIR [--rounds 3]`` times the stages only, alternately in
+subprocesses with this checkout's and DIR's retarget_ros (a shared, busy machine slows both
+alike), and prints each one's best per stage over all its runs (bench/same_results.py checks
+that the two give the same results).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -23,8 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _bench import ROOT, report  # noqa: E402
-from bench_kinematic_mapping import leg_ik_side_by_side
+from _bench import ROOT, report, use_package_from  # noqa: E402
 
 
 def dynamic_side_by_side(robot, motion, repeat: int, kinematic_s: float, tag: str) -> None:
@@ -54,12 +60,41 @@ def dynamic_side_by_side(robot, motion, repeat: int, kinematic_s: float, tag: st
     print(f"{'':29s} dynamic side by side: " + "; ".join(cells))
 
 
+def against(args) -> int:
+    """--against: the stage figures of both checkouts from alternating subprocess runs."""
+    checkouts = {"this": None, "against": str(Path(args.against).resolve())}
+    best: dict = {}
+    for r in range(max(1, args.rounds)):
+        for name, checkout in (list(checkouts.items()) if r % 2 == 0 else list(reversed(checkouts.items()))):
+            cmd = [sys.executable, __file__, "--robot", args.robot, "--repeat", str(args.repeat), "--stages-json"]
+            cmd += ["--quick"] if args.quick else []
+            cmd += ["--package-from", checkout] if checkout else []
+            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+            for clip, (n, kin, dyn) in json.loads(out).items():
+                old = best.setdefault((name, clip), (n, kin, dyn, kin + dyn))
+                best[name, clip] = (n, min(old[1], kin), min(old[2], dyn), min(old[3], kin + dyn))
+    print(f"best of {max(1, args.rounds)} x {1 if args.quick else args.repeat} runs each, {args.robot}; frames/s (seconds)")
+    for (name, clip), (n, kin, dyn, both) in best.items():
+        cells = " ".join(f"{stage} {n / t:5.0f} ({t:.3f} s)" for stage, t in (("kinematic", kin), ("dynamic", dyn),
+                                                                               ("kin+dyn", both)))
+        print(f"{name:8s} {clip:6s} {n:5d} frames: {cells}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", default="g1")
     ap.add_argument("--quick", action="store_true", help="first 3 s only, one run")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--against", help="another checkout: A/B of the stage figures (module doc)")
+    ap.add_argument("--rounds", type=int, default=3, help="with --against: subprocess runs of each checkout")
+    ap.add_argument("--stages-json", action="store_true", help=argparse.SUPPRESS)  # --against's runs
+    ap.add_argument("--package-from", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.against:
+        return against(args)
+    use_package_from(args.package_from)
+    from bench_kinematic_mapping import leg_ik_side_by_side  # after use_package_from: it imports retarget_ros
     from retarget_ros.pipeline import PipelineOptions, convert_clip
     from retarget_ros.robot_model import RobotModel
     from retarget_ros.ros.clip_source import load_mocap_motion
@@ -72,7 +107,9 @@ def main() -> int:
     repeat = 1 if args.quick else max(1, args.repeat)
     clips = {"120hz": base, "30hz": base.every(4)}
     robot = RobotModel.load(args.robot)
-    print(f"{'clip':6} {'frames':>6} " + " ".join(f"{s:>18}" for s in ("human_zmp", "kinematic", "dynamic", "kin+dyn", "total")))
+    stages = {}
+    if not args.stages_json:
+        print(f"{'clip':6} {'frames':>6} " + " ".join(f"{s:>18}" for s in ("human_zmp", "kinematic", "dynamic", "kin+dyn", "total")))
     for name, motion in clips.items():
         runs = []
         for _ in range(repeat):
@@ -82,6 +119,9 @@ def main() -> int:
         total, res = min(runs, key=lambda r: r[0])
         t = res.metrics["timings_s"]
         n = motion.frame_count
+        if args.stages_json:
+            stages[name] = (n, t["kinematic_mapping"], t["dynamic_mapping"])
+            continue
         kd = t["kinematic_mapping"] + t["dynamic_mapping"]
         cells = [n / t["human_zmp"], n / t["kinematic_mapping"], n / t["dynamic_mapping"], n / kd, n / total]
         print(f"{name:6} {n:6d} " + " ".join(f"{c:12.0f} fr/s" for c in cells))
@@ -89,6 +129,8 @@ def main() -> int:
             report(f"pipeline_{name}_{stage}_fps", fps, "frames/s", f"{args.robot}, {n} frames of the modern dance")
         dynamic_side_by_side(robot, res.kinematic.motion, repeat, t["kinematic_mapping"], f"{name}_{args.robot}")
         leg_ik_side_by_side(robot, res.kinematic.motion, res.kinematic.lower, f"pipeline_{name}_{args.robot}")
+    if args.stages_json:
+        print(json.dumps(stages))
     return 0
 
 
