@@ -112,18 +112,22 @@ def _margins(points_xy: list, V: np.ndarray, flight: np.ndarray) -> list[np.ndar
     n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
     ln = row_norm(n)[..., None]
     edge_ok = ln[..., 0] > 1e-9
-    n = n / np.where(ln > 1e-9, ln, 1.0)
-    n = np.concatenate([n, -n], axis=1)
-    n_ok = np.concatenate([edge_ok, edge_ok], axis=1)
+    P = e.shape[1]
+    # candidate directions (T, D, 2): the edge normals both ways, then (per point set, written
+    # into the same array: concatenating them cost as much as the support function) the
+    # vertex -> point directions
+    dirs = np.empty((len(V), 2 * P + K, 2))
+    np.divide(n, np.where(ln > 1e-9, ln, 1.0), out=dirs[:, :P])
+    np.negative(dirs[:, :P], out=dirs[:, P:2 * P])
+    ok = np.empty((len(V), 2 * P + K), bool)
+    ok[:, :P] = ok[:, P:2 * P] = edge_ok
     out = []
     for points in points_xy:
         p = np.asarray(points, float).reshape(-1, 2)
         d = p[:, None, :] - V  # vertex -> point directions
         ld = row_norm(d)[..., None]
-        d_ok = ld[..., 0] > 1e-12
-        d = d / np.where(ld > 1e-12, ld, 1.0)
-        dirs = np.concatenate([n, d], axis=1)  # (T, D, 2)
-        ok = np.concatenate([n_ok, d_ok], axis=1)
+        ok[:, 2 * P:] = ld[..., 0] > 1e-12
+        np.divide(d, np.where(ld > 1e-12, ld, 1.0), out=dirs[:, 2 * P:])
         # support function h_K(n): vertices x directions (T, K, D), the max over the middle axis
         # (numpy reduces a short last axis several times slower)
         h = (V @ np.swapaxes(dirs, 1, 2)).max(axis=1)
