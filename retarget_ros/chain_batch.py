@@ -42,7 +42,10 @@ NEAR_PI = 1e-3  # rad: below pi - this the rotation axis comes from the skew par
 
 def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), as ``pin.log3`` per matrix."""
-    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    v = np.empty(R.shape[:-1])  # the skew part, filled in place (np.stack of the three costs twice as much)
+    np.subtract(R[..., 2, 1], R[..., 1, 2], out=v[..., 0])
+    np.subtract(R[..., 0, 2], R[..., 2, 0], out=v[..., 1])
+    np.subtract(R[..., 1, 0], R[..., 0, 1], out=v[..., 2])
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     s2 = row_norm(v)  # 2 sin(theta)
     theta = np.arctan2(s2, tr - 1.0)  # accurate near 0, unlike arccos
@@ -51,7 +54,7 @@ def log3(R: np.ndarray) -> np.ndarray:
     factor = np.where(small, 0.5 + theta * theta / 12.0, theta / np.where(small, 1.0, s2))
     out = v * factor[..., None]
     near_pi = theta > np.pi - NEAR_PI
-    if np.any(near_pi):
+    if near_pi.any():
         # sin(theta) ~ 0: the axis from the symmetric part (R + R^T)/2 - cos(theta) I = (1 - cos) a a^T
         Rn, vn, th = R[near_pi], v[near_pi], theta[near_pi]
         c = (tr[near_pi] - 1.0) / 2.0
