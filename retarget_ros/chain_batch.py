@@ -32,6 +32,7 @@ from scipy.linalg.lapack import dgesv  # np.linalg.solve's routine, minus its ch
 
 from .errors import ConfigError
 from .rowwise import row_max_abs, row_norm
+from .small_solve import transposed
 
 MAX_STEP = 0.3  # rad: largest joint change of one LM step
 TRIALS = 4  # damping increases (x10) tried before an iteration gives up
@@ -41,7 +42,10 @@ NEAR_PI = 1e-3  # rad: below pi - this the rotation axis comes from the skew par
 
 def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), as ``pin.log3`` per matrix."""
-    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    v = np.empty(R.shape[:-1])  # the skew part, filled in place (np.stack of the three costs twice as much)
+    np.subtract(R[..., 2, 1], R[..., 1, 2], out=v[..., 0])
+    np.subtract(R[..., 0, 2], R[..., 2, 0], out=v[..., 1])
+    np.subtract(R[..., 1, 0], R[..., 0, 1], out=v[..., 2])
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     s2 = row_norm(v)  # 2 sin(theta)
     theta = np.arctan2(s2, tr - 1.0)  # accurate near 0, unlike arccos
@@ -50,7 +54,7 @@ def log3(R: np.ndarray) -> np.ndarray:
     factor = np.where(small, 0.5 + theta * theta / 12.0, theta / np.where(small, 1.0, s2))
     out = v * factor[..., None]
     near_pi = theta > np.pi - NEAR_PI
-    if np.any(near_pi):
+    if near_pi.any():
         # sin(theta) ~ 0: the axis from the symmetric part (R + R^T)/2 - cos(theta) I = (1 - cos) a a^T
         Rn, vn, th = R[near_pi], v[near_pi], theta[near_pi]
         c = (tr[near_pi] - 1.0) / 2.0
@@ -81,6 +85,7 @@ class BatchChain:
         root = chain.root_from_universe  # universe -> chain root: every pose below is in the root frame
         self._R0 = root.rotation.copy()
         self._p0 = root.translation.copy()
+        self._root_at_universe = bool(np.array_equal(self._R0, np.eye(3)) and not self._p0.any())
         # per joint A, B, C and [placement translation | placement rotation @ axis | 0] (4, 3, 3):
         # R_parent times each gives what the joint adds (see joint_frames)
         self._blocks = np.zeros((self.n, 4, 3, 3))
@@ -123,6 +128,8 @@ class BatchChain:
         upto = self.n if upto is None else upto
         if base is None:
             Rs, ps = [np.broadcast_to(self._R0, (T, 3, 3))], [np.broadcast_to(self._p0, (T, 3))]
+        elif self._root_at_universe:  # products with the identity and a zero offset: skipped
+            Rs, ps = [base[0]], [base[1]]
         else:
             Rs, ps = [base[0] @ self._R0], [base[1] + np.einsum("tij,j->ti", base[0], self._p0)]
         axes = [None]
@@ -244,7 +251,10 @@ def solve_pose_one(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q
         M = place(model, data, fid)
         if root is not None:
             M = root * M
-        return np.concatenate((p_t - M.translation, log3(R_t.dot(M.rotation.T))))
+        e = np.empty(6)  # filled in place: np.concatenate costs more than the two parts
+        e[:3] = p_t - M.translation
+        e[3:] = log3(R_t.dot(M.rotation.T))
+        return e
 
     q = np.minimum(np.maximum(np.asarray(q, float), lo), hi)
     tol_p2, tol_r2 = tol_pos * tol_pos, tol_rot * tol_rot
@@ -321,7 +331,7 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
                 handed[i] = (ep_i, er_i)
             break
         Jw = J[a] * w[a, :, None]
-        Jt = np.swapaxes(Jw, 1, 2)
+        Jt = transposed(Jw)
         JtJ = Jt @ Jw
         g = np.einsum("tki,tk->ti", Jw, w[a] * e[a])
         improved = np.zeros(len(a))

@@ -162,7 +162,7 @@ from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
-from .small_solve import solve_2x2, spd_solve
+from .small_solve import solve_2x2, spd_solve, transposed
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
 
@@ -628,7 +628,7 @@ class _Kinematics:
 
 def _batched_lstsq(J: np.ndarray, B: np.ndarray, damping) -> np.ndarray:
     """Solve J X = B per frame (T,6,6)\\(T,6,k) with a Tikhonov term (damping = lambda^2, scalar or (T,))."""
-    Jt = np.swapaxes(J, 1, 2)
+    Jt = transposed(J)
     H = Jt @ J
     diag = np.einsum("tii->ti", H)  # a writable view: the damping added in place, no (T,n,n) temporaries
     diag += np.asarray(damping, float).reshape(-1, 1)
@@ -650,7 +650,7 @@ ROT_WEIGHT = 0.3  # m/rad: sole orientation error weight vs position in the (loc
 def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding=None):
     """Leg responses A (T,6,2), foot corrections W (T,6) per leg and the pelvis step d (T,2).
 
-    ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit). Weighted,
+    ``free[k]`` (T,6) bool: leg joints allowed to move (False: locked at a limit; None: all free). Weighted,
     damped least squares (position before orientation) so a locked joint costs orientation first.
     ``riding[k]`` (T,) in [0, 1]: the fraction of the pelvis step leg k's sole follows (1: the leg
     keeps its angles; a swing leg mid-swing: its foot must not hold the pelvis back).
@@ -660,7 +660,8 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
     wt = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])[None, :, None]
     A, W, Rs, r0s = [], [], [], []
     for k in range(2):
-        Jl = kin.Jf[k][:, :, leg_c[k]] * free[k][:, None, :]  # (T,6,6) sole w.r.t. its free leg joints
+        Jl = kin.Jf[k][:, :, leg_c[k]]  # (T,6,6) sole w.r.t. its free leg joints
+        Jl = Jl.copy() if free is None else Jl * free[k][:, None, :]
         Jlb = kin.Jf[k][:, :, :3] @ base_xy_to_local  # (T,6,2) sole w.r.t. pelvis xy
         e2 = row_sq_sum(err[k][:, :3]) + 0.01 * row_sq_sum(err[k][:, 3:])
         X = _batched_lstsq(wt * Jl, wt * np.concatenate([Jlb, err[k][:, :, None]], axis=2),
@@ -680,11 +681,11 @@ def _embedded_step(kin, err, com_des, base_xy_to_local, leg_c, free, opt, riding
         rhs -= np.einsum("tij,tj->ti", Jcl, W[k])
     # d = argmin |J_emb d - rhs|^2 + mu sum_k |r0_k - R_k d|^2: where a leg is locked at a limit
     # (or singular) the pelvis gives up CoM tracking rather than dragging the sole
-    Jt = np.swapaxes(J_emb, 1, 2)
+    Jt = transposed(J_emb)
     H = Jt @ J_emb + 1e-12 * np.eye(2)
     g = np.einsum("tij,tj->ti", Jt, rhs)
     for R, r0 in zip(Rs, r0s):
-        Rt = np.swapaxes(R, 1, 2)
+        Rt = transposed(R)
         H += opt.foot_priority * (Rt @ R)
         g += opt.foot_priority * np.einsum("tij,tj->ti", Rt, r0)
     d = solve_2x2(H, g)
@@ -800,9 +801,8 @@ def _resolution_step(kin, q, com_des, target_pos, target_R, base_xy_to_local, le
     joint-limit aware: leg joints that the step would push past a limit are locked and the step
     re-solved. Updates q in place; returns the pelvis shifts d (T, 2), the number of leg values
     still clamped and the (T,) mask of reach-limited frames."""
-    T = q.shape[0]
     err = _foot_errors(kin, target_pos, target_R)
-    free = [np.ones((T, 6)) for _ in range(2)]
+    free = None
     lo_k = [lo[6 * k:6 * k + 6] for k in range(2)]
     hi_k = [hi[6 * k:6 * k + 6] for k in range(2)]
     tol = 1e-6
