@@ -378,8 +378,8 @@ def _leg_ik_sequential(chain, q_home, q, targets, pelvis_R, *, tol_pos, tol_rot,
                     q2, ep2, er2, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_home, lo, hi, tol_pos, tol_rot, max_iter,
                                                      1e-8)
                 # a far-away solution must be clearly better: CONTINUITY m per rad of joint jump
-                jump = float(np.max(np.abs(q2 - q_prev))) - float(np.max(np.abs(q - q_prev)))
-                if ep2 + ROT_WEIGHT * er2 + CONTINUITY * jump < ep[t] + ROT_WEIGHT * er[t]:
+                farther = float(np.max(np.abs(q2 - q_prev))) - float(np.max(np.abs(q - q_prev)))
+                if ep2 + ROT_WEIGHT * er2 + CONTINUITY * farther < ep[t] + ROT_WEIGHT * er[t]:
                     q, ep[t], er[t] = q2, ep2, er2
                 # never worse than holding the previous frame's angles
                 _, ep3, er3, _ = _chain_pose_ik(chain, "sole", p_t, R_t, q_prev, lo, hi, tol_pos, tol_rot, 0, 1e-8)

@@ -144,3 +144,24 @@ def test_bad_config_is_a_config_error(tmp_path):
         RobotModel.load(str(path), cached=False)
     with pytest.raises(ConfigError):
         RobotModel.load("no_such_robot")
+
+
+def test_leg_ik_trajectory_keeps_the_batched_solutions_after_a_restart(robot):
+    """A stance frame out of reach is restarted from the initial pose; the reachable frames after
+    it are back on the batched pass's solutions (bitwise: those of the same targets with no
+    unreachable frame), not warm-started ones. A restart's joint-jump comparison once overwrote the
+    branch-jump threshold of the frames after it."""
+    q0 = robot.q_initial()
+    T = 60
+    pel = np.tile(q0[:3], (T, 1))
+    R = np.tile(np.eye(3), (T, 1, 1))
+    p, _ = robot.sole_pose(q0, "left")
+    fp = np.tile(p, (T, 1))
+    fp[:, 0] += np.linspace(0.0, 0.05, T)  # every frame another target (no frame repeats a neighbour)
+    reference = leg_ik_trajectory(robot, pel, R, fp, R, "left", restart_mask=np.ones(T, bool), rate_hz=100.0)
+    assert reference[3].all()
+    fp_out = fp.copy()
+    fp_out[20, 2] -= 0.3  # out of reach: restarted
+    out = leg_ik_trajectory(robot, pel, R, fp_out, R, "left", restart_mask=np.ones(T, bool), rate_hz=100.0)
+    assert not out[3][20] and out[3][21:].all()
+    assert np.array_equal(out[0][25:], reference[0][25:])
