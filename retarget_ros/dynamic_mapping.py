@@ -73,8 +73,11 @@ the per-frame resolution leaves at constraint boundaries.
 
 Reach relief (``reach_relief_rounds``, not in the paper, on): where the CoM is still unreached
 after the iteration, the pelvis is lowered there (smooth window, by the shortfall, at most
-``reach_relief_max_m``) and the mapping run again; a round is kept only when fewer frames stay
-unreached. Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
+``reach_relief_max_m``) and the mapping run again; a round is kept only when it leaves at least
+10 % (and 5) fewer frames unreached: the lowering moves the pelvis away from the actor's in
+every frame of its window (the 120 Hz modern dance, G1: 20 mm in 268 frames kept for 29 frames
+unreached instead of 30; without it the dynamic stage there is 14 % faster, planned inside 88.4 ->
+89.1 %; the real clips at 100 Hz unchanged). Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
 median error 49 -> 0.3 mm; on the dances no round was kept (their unreached frames are limited by
 the ankles and the swing leg, not the knee). A trial is given up after
 ``reach_relief_check_iterations`` (4) iterations when its fewest unreached frames so far exceed
@@ -169,7 +172,13 @@ from .zmp_trajectory import ZmpTrajectory
 MIN_FRAMES = 10
 UNREACHED_M = 5e-3  # a frame's CoM this far from the pendulum target counts as unreached
 # a reach relief trial is given up early when 10 % (and 5 frames) more frames stay unreached
-RELIEF_GIVE_UP_MARGIN, RELIEF_GIVE_UP_FRAMES = 0.1, 5
+# a reach relief round must leave this much fewer frames unreached than the kept run to be kept,
+# and is given up early when this much behind it (map_dynamic)
+RELIEF_MARGIN_FRACTION, RELIEF_MARGIN_FRAMES = 0.1, 5
+
+
+def _relief_margin(unreached_frames: int) -> float:
+    return max(RELIEF_MARGIN_FRACTION * unreached_frames, RELIEF_MARGIN_FRAMES)
 ZMP_METHODS = ("projection", "nakaoka")
 
 
@@ -890,7 +899,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     the pendulum CoM (a stance knee at its straight limit: the pelvis height of the kinematic
     mapping is too high for the shift the ZMP asks), the pelvis is lowered there (a smooth
     window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
-    again from that motion; a round is kept only if it leaves fewer frames unreached. A round
+    again from that motion; a round is kept only if it leaves _relief_margin fewer frames unreached. A round
     clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
     there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
     (module doc); the result says which run it is (its last message)."""
@@ -957,14 +966,15 @@ def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions,
         early = res.com_unreached_per_iteration[1:k]
         give_up = None
         if k >= 2 and len(early) == k - 1:
-            give_up = (k, min(early) + max(RELIEF_GIVE_UP_MARGIN * min(early), RELIEF_GIVE_UP_FRAMES))
+            give_up = (k, min(early) + _relief_margin(min(early)))
         trial = _map_dynamic_once(replace(motion, pelvis_position=pelvis, **feet), robot, opt_relief, give_up)
         if trial is None:
             res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
                                 f"given up after {k} iterations: more than {give_up[1]:.0f} frames unreached "
                                 f"(the kept run: {min(early)} in the same iterations): not kept")
             break
-        if trial.com_unreached_frames >= res.com_unreached_frames or trial.status == "diverged":
+        if (trial.com_unreached_frames > res.com_unreached_frames - _relief_margin(res.com_unreached_frames)
+                or trial.status == "diverged"):
             res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
                                 f"left {trial.com_unreached_frames} frames unreached (before {res.com_unreached_frames}): not kept")
             break

@@ -573,3 +573,32 @@ def test_an_unreachable_swing_sole_is_solved_for_the_nearest_point_within_reach(
     assert np.allclose(np.cross(ankle[2], target[0, 2] + [0, 0, 0.1] - hip[0, 2]), 0.0)  # along the line
     assert np.allclose(out[0, 3], target[0, 3]) and np.allclose(out[1], target[1])  # stance: unchanged
     assert np.array_equal(_reachable_swing_targets(kin, target, R, support, DynamicOptions(swing_within_reach=False)), target)
+
+
+def test_a_reach_relief_round_is_kept_only_for_a_clear_gain(monkeypatch):
+    """A round lowers the pelvis over a whole window: it is kept only when it leaves at least
+    _relief_margin fewer frames unreached (the 120 Hz modern dance's round, 29 instead of 30, was
+    kept before), and a clear gain is."""
+    from types import SimpleNamespace
+
+    import retarget_ros.dynamic_mapping as dm
+
+    T = 50
+    motion = SimpleNamespace(frame_count=T, rate_hz=100.0, pelvis_position=np.zeros((T, 3)))
+
+    def run(unreached: int):
+        com = np.zeros((T, 3))
+        com[:unreached, 0] = 0.05  # 5 cm short of the target in the first frames
+        feet = {k: np.zeros((T, 3 if k.endswith("position") else 4)) for k in
+                ("left_foot_position", "left_foot_quat", "right_foot_position", "right_foot_quat")}
+        return SimpleNamespace(motion=SimpleNamespace(com=com, **feet), com_desired=np.zeros((T, 3)), status="converged",
+                               com_unreached_frames=unreached, com_unreached_per_iteration=[unreached] * 5,
+                               messages=[], timings_s={})
+
+    for first, trial, kept in ((30, 29, False), (30, 26, False), (30, 25, True), (200, 181, False), (200, 180, True)):
+        runs = iter([run(first), run(trial)])
+        monkeypatch.setattr(dm, "_map_dynamic_once", lambda *a, **k: next(runs))
+        monkeypatch.setattr(dm, "replace", lambda obj, **kw: obj)
+        res = dm._map_with_reach_relief(motion, None, DynamicOptions(reach_relief_rounds=1))
+        assert (res.com_unreached_frames == trial) == kept, (first, trial)
+        assert any(("not kept" in m) != kept for m in res.messages)
