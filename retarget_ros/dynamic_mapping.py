@@ -74,10 +74,10 @@ the per-frame resolution leaves at constraint boundaries.
 Reach relief (``reach_relief_rounds``, not in the paper, on): where the CoM is still unreached
 after the iteration, the pelvis is lowered there (smooth window, by the shortfall, at most
 ``reach_relief_max_m``) and the mapping run again; a round is kept only when it leaves at least
-10 % (and 5) fewer frames unreached: the lowering moves the pelvis away from the actor's in
+10 % (and 5) fewer frames unreached, or none: the lowering moves the pelvis away from the actor's in
 every frame of its window (the 120 Hz modern dance, G1: 20 mm in 268 frames kept for 29 frames
-unreached instead of 30; without it the dynamic stage there is 14 % faster, planned inside 88.4 ->
-89.1 %; the real clips at 100 Hz unchanged). Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
+unreached instead of 30; without it the dynamic stage there is 14 % faster and its output the
+same, the second pass being kept either way; the real clips at 100 Hz unchanged). Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
 median error 49 -> 0.3 mm; on the dances no round was kept (their unreached frames are limited by
 the ankles and the swing leg, not the knee). A trial is given up after
 ``reach_relief_check_iterations`` (4) iterations when its fewest unreached frames so far exceed
@@ -899,7 +899,8 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     the pendulum CoM (a stance knee at its straight limit: the pelvis height of the kinematic
     mapping is too high for the shift the ZMP asks), the pelvis is lowered there (a smooth
     window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
-    again from that motion; a round is kept only if it leaves _relief_margin fewer frames unreached. A round
+    again from that motion; a round is kept only if it leaves _relief_margin fewer frames unreached (or
+    none). A round
     clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
     there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
     (module doc); the result says which run it is (its last message)."""
@@ -973,8 +974,8 @@ def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions,
                                 f"given up after {k} iterations: more than {give_up[1]:.0f} frames unreached "
                                 f"(the kept run: {min(early)} in the same iterations): not kept")
             break
-        if (trial.com_unreached_frames > res.com_unreached_frames - _relief_margin(res.com_unreached_frames)
-                or trial.status == "diverged"):
+        gain_needed = min(_relief_margin(res.com_unreached_frames), res.com_unreached_frames)  # or all of them
+        if trial.com_unreached_frames > res.com_unreached_frames - gain_needed or trial.status == "diverged":
             res.messages.append(f"reach relief round {rnd + 1} (pelvis lowered up to {1e3 * (lowered + step).max():.0f} mm) "
                                 f"left {trial.com_unreached_frames} frames unreached (before {res.com_unreached_frames}): not kept")
             break

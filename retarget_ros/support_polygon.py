@@ -170,8 +170,8 @@ def pull_inside(points_xy: np.ndarray, left_pos, left_quat, right_pos, right_qua
         # then towards the centroid, the least way that meets the margin (bisection: the margin
         # is concave along a line through a convex polygon); at most to the centroid
         to_c = centroid - q
-        normals = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
-        if _hull_margin(centroid, a, normals) <= margin_m:
+        normals = inward_normals(hull)
+        if hull_margin(centroid, a, normals) <= margin_m:
             p[t] = centroid
             continue
         bisect.append((t, q, to_c, a, normals))
@@ -193,13 +193,20 @@ def _bisect_to_margin(p: np.ndarray, bisect: list, margin_m: float) -> None:
     lo, hi = np.zeros(len(frames)), np.ones(len(frames))
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        inside = _hull_margin(q + mid[:, None] * to_c, vertices, normals) >= margin_m
+        inside = hull_margin(q + mid[:, None] * to_c, vertices, normals) >= margin_m
         hi = np.where(inside, mid, hi)
         lo = np.where(inside, lo, mid)
     p[frames] = q + hi[:, None] * to_c
 
 
-def _hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray:
+def inward_normals(hull: np.ndarray) -> np.ndarray:
+    """(k, 2) inward unit normals of the edges of a counter-clockwise convex polygon (k >= 2
+    distinct vertices), edge i from vertex i to i + 1."""
+    e = np.roll(hull, -1, axis=0) - hull
+    return np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+
+
+def hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """Distance of ``p`` (..., 2) inside a counter-clockwise convex polygon (k >= 3; negative
     outside) given by its vertices (..., k, 2) and the inward unit normals (..., k, 2) of the
     edges from each (leading axes: one polygon per point)."""
@@ -267,6 +274,8 @@ __all__ = [
     "signed_margin",
     "signed_margins",
     "grounded_corners",
+    "hull_margin",
+    "inward_normals",
     "lowest_corner_z",
     "sole_corners_3d",
     "support_polygon",

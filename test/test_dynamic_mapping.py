@@ -578,7 +578,7 @@ def test_an_unreachable_swing_sole_is_solved_for_the_nearest_point_within_reach(
 def test_a_reach_relief_round_is_kept_only_for_a_clear_gain(monkeypatch):
     """A round lowers the pelvis over a whole window: it is kept only when it leaves at least
     _relief_margin fewer frames unreached (the 120 Hz modern dance's round, 29 instead of 30, was
-    kept before), and a clear gain is."""
+    kept before), or none (Talos, 120 Hz: 4 -> 0), and a clear gain is."""
     from types import SimpleNamespace
 
     import retarget_ros.dynamic_mapping as dm
@@ -595,7 +595,8 @@ def test_a_reach_relief_round_is_kept_only_for_a_clear_gain(monkeypatch):
                                com_unreached_frames=unreached, com_unreached_per_iteration=[unreached] * 5,
                                messages=[], timings_s={})
 
-    for first, trial, kept in ((30, 29, False), (30, 26, False), (30, 25, True), (200, 181, False), (200, 180, True)):
+    for first, trial, kept in ((30, 29, False), (30, 26, False), (30, 25, True), (200, 181, False), (200, 180, True),
+                               (4, 1, False), (4, 0, True)):
         runs = iter([run(first), run(trial)])
         monkeypatch.setattr(dm, "_map_dynamic_once", lambda *a, **k: next(runs))
         monkeypatch.setattr(dm, "replace", lambda obj, **kw: obj)

@@ -47,7 +47,7 @@ import numpy as np
 from ..config import merged
 from ..footprint import FEET, FLIGHT, FOOT_BIT, other_foot, single_support
 from ..lower_body import leg_ik
-from ..support_polygon import lowest_corner_z, support_polygon
+from ..support_polygon import hull_margin, inward_normals, lowest_corner_z, support_polygon
 from .foot_impedance import FootImpedance, desired_normal_forces
 from .orientation_pi import (
     OrientationPI,
@@ -299,20 +299,14 @@ class BalanceController:
         if hull is None:
             V = support_polygon(self._fp["left"][frame], self._fq["left"][frame], self._fp["right"][frame],
                                 self._fq["right"][frame], int(self._sup[frame]), self.robot.foot_length, self.robot.foot_width)
-            if len(V) >= 3:
-                e = np.roll(V, -1, axis=0) - V
-                n = np.stack([-e[:, 1], e[:, 0]], axis=1)  # inward normals of a CCW polygon
-                n /= np.linalg.norm(n, axis=1, keepdims=True)
-                hull = (V, n)
-            else:
-                hull = (V, None)
+            hull = (V, inward_normals(V) if len(V) >= 3 else None)
             if len(self._hulls) > 4096:
                 self._hulls.clear()
             self._hulls[key] = hull
         V, n = hull
         if n is None:
             return -np.inf
-        return float(np.min(np.einsum("ij,ij->i", n, np.asarray(p, float)[None, :2] - V)))
+        return float(hull_margin(np.asarray(p, float)[:2], V, n))
 
     def _swing_guard(self, dt: float, soles: dict, des: DesiredFrame, forces: dict, foot_pos: dict, foot_R: dict) -> dict:
         """Swing-sole raise (see :mod:`.swing_guard`): in a planned single support with the stance
