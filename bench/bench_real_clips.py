@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +111,10 @@ def main() -> int:
     args = ap.parse_args()
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
+    from retarget_ros.plan_windows import outside_windows, worst_windows
+    from retarget_ros.robot_model import RobotModel
+
+    robot_model = lru_cache(maxsize=None)(RobotModel.load)
     from retarget_ros.presets import load_preset
 
     rates = [float(r) for r in args.control_rates.split(",")]
@@ -146,7 +151,9 @@ def main() -> int:
             spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"
             report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
                    "(no fall counts as the clip's length)")
-        print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s", flush=True)
+        windows = outside_windows(d.motion, robot_model(robot), d.com_desired)
+        print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; planned ZMP outside in {len(windows)} windows"
+              + "".join(f"\n    {w.describe()}" for w in worst_windows(windows, 3)), flush=True)
     print()
     extra = f" | fall time at {args.control_rates} Hz, controllers on" if spread else ""
     print("| clip | robot | planned ZMP inside | planned median error | pelvis RMS proposed / Nakaoka "

@@ -224,6 +224,13 @@ def print_summary(metrics: dict, out: Path) -> None:
         except (ValueError, TypeError):
             text = str(value)
         print(key.ljust(40) + text)
+    windows = metrics.get("planned_zmp_outside_windows") or []
+    if windows:
+        print(f"planned ZMP outside the support in {len(windows)} windows (metrics.json planned_zmp_outside_windows):")
+        from ..plan_windows import OutsideWindow, worst_windows
+
+        for w in worst_windows([OutsideWindow(**w) for w in windows], 3):
+            print(f"  {w.describe()}")
     for stage, seconds in metrics.get("timings_s", {}).items():
         print(f"time: {stage}".ljust(40) + f"{seconds:.1f} s")
     print(f"\nreport: {out} (metrics.json, figures, strip.png, run_bag/)", flush=True)
