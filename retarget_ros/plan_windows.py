@@ -21,9 +21,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .footprint import FEET, FOOT_BIT
+from .support_phases import runs
 from .support_polygon import lowest_corner_z, motion_margin
 
-ACCEL_SPIKE_RAD_S2 = 200.0  # joint accelerations of the real clips' smooth parts stay below ~80
+ACCEL_SPIKE_RAD_S2 = 200.0  # the CMU modern dance's smooth parts (G1, 100 Hz): mostly below 80 rad/s^2
 AT_LIMIT_RAD = 0.01
 SOLE_BELOW_FLOOR_M = 0.003
 COM_UNREACHED_M = 0.005  # as the dynamic mapping counts unreached frames
@@ -46,11 +47,6 @@ class OutsideWindow:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
 def outside_windows(motion, robot, com_desired: np.ndarray | None = None, sole_poses=None,
@@ -90,7 +86,7 @@ def outside_windows(motion, robot, com_desired: np.ndarray | None = None, sole_p
     com_miss = (np.linalg.norm(np.asarray(motion.com, float)[:, :2] - com_desired[:, :2], axis=1)
                 if com_desired is not None and motion.com is not None else None)
     windows = []
-    for a, b in _runs(outside):
+    for a, b in runs(outside):
         lo_f, hi_f = max(0, a - pad_frames), min(T, b + pad_frames + 1)
         causes = []
         seg = accel[lo_f:hi_f]
