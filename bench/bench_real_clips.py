@@ -112,10 +112,10 @@ def main() -> int:
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
     from retarget_ros.plan_windows import outside_windows, worst_windows
+    from retarget_ros.presets import load_preset
     from retarget_ros.robot_model import RobotModel
 
     robot_model = lru_cache(maxsize=None)(RobotModel.load)
-    from retarget_ros.presets import load_preset
 
     rates = [float(r) for r in args.control_rates.split(",")]
     gains = load_preset(args.preset).balance if args.preset else None

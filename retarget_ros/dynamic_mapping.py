@@ -74,12 +74,14 @@ the per-frame resolution leaves at constraint boundaries.
 Reach relief (``reach_relief_rounds``, not in the paper, on): where the CoM is still unreached
 after the iteration, the pelvis is lowered there (smooth window, by the shortfall, at most
 ``reach_relief_max_m``) and the mapping run again; a round is kept only when it leaves at least
-10 % (and 5) fewer frames unreached, or none: the lowering moves the pelvis away from the actor's in
-every frame of its window (the 120 Hz modern dance, G1: 20 mm in 268 frames kept for 29 frames
-unreached instead of 30; without it the dynamic stage there is 14 % faster and its output the
-same, the second pass being kept either way; the real clips at 100 Hz unchanged). Measured (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % -> 75 %,
-median error 49 -> 0.3 mm; on the dances no round was kept (their unreached frames are limited by
-the ankles and the swing leg, not the knee). A trial is given up after
+10 % (and 5) fewer frames unreached, or none: the lowering moves the pelvis away from the
+actor's in every frame of its window (the 120 Hz modern dance, G1: 20 mm in 268 frames kept for
+29 frames unreached instead of 30; without it the dynamic stage there is 14 % faster and its
+output the same, the second pass being kept either way; the real clips at 100 Hz unchanged).
+Measured when it came (G1, FunctionalWalk): planned multibody ZMP inside the support 54 % ->
+75 %, median error 49 -> 0.3 mm; on the dances no round was kept then. With today's kinematic
+mapping (100 Hz) a round is kept on the G1 modern dance and the Talos demo clip, none on
+FunctionalWalk or the salsa. A trial is given up after
 ``reach_relief_check_iterations`` (4) iterations when its fewest unreached frames so far exceed
 the kept run's in the same iterations by 10 % (and 5 frames): both runs go through the iteration
 alike, and on the real clips (modern dance, its first 5 s, salsa, FunctionalWalk; G1 and Talos:
@@ -171,15 +173,14 @@ from .zmp_trajectory import ZmpTrajectory
 
 MIN_FRAMES = 10
 UNREACHED_M = 5e-3  # a frame's CoM this far from the pendulum target counts as unreached
-# a reach relief trial is given up early when 10 % (and 5 frames) more frames stay unreached
 # a reach relief round must leave this much fewer frames unreached than the kept run to be kept,
 # and is given up early when this much behind it (map_dynamic)
 RELIEF_MARGIN_FRACTION, RELIEF_MARGIN_FRAMES = 0.1, 5
+ZMP_METHODS = ("projection", "nakaoka")
 
 
 def _relief_margin(unreached_frames: int) -> float:
     return max(RELIEF_MARGIN_FRACTION * unreached_frames, RELIEF_MARGIN_FRAMES)
-ZMP_METHODS = ("projection", "nakaoka")
 
 
 @dataclass
@@ -899,10 +900,9 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     the pendulum CoM (a stance knee at its straight limit: the pelvis height of the kinematic
     mapping is too high for the shift the ZMP asks), the pelvis is lowered there (a smooth
     window, by the CoM shortfall, at most ``reach_relief_max_m`` in all) and the mapping is run
-    again from that motion; a round is kept only if it leaves _relief_margin fewer frames unreached (or
-    none). A round
-    clearly behind the kept run after ``reach_relief_check_iterations`` iterations is given up
-    there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
+    again from that motion; a round is kept only if it leaves _relief_margin fewer frames
+    unreached (or none). A round clearly behind the kept run after
+    ``reach_relief_check_iterations`` iterations is given up there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
     (module doc); the result says which run it is (its last message)."""
     opt = options or DynamicOptions()
     strong = _second_pass_options(opt)
