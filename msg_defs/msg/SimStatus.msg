@@ -10,3 +10,6 @@ bool right_foot_contact
 # Signed distance (m) of the measured ZMP to the support polygon of the loaded soles, at the
 # simulator's sole poses (positive inside); NaN when no foot is loaded.
 float64 zmp_margin_m
+# The clip (RobotMotion.clip_id) the simulator was last reset to; empty before any. A controller
+# answers only the ticks of its own clip: a state published before the reset carries tick 0 too.
+string clip_id

@@ -111,6 +111,11 @@ class BalanceControllerNode(Node):
 
     def _tick(self, stamp: int, parts: dict) -> None:
         status = parts["status"]
+        if status.clip_id != self.motion.clip:
+            # a state from before the bridge's reset to this clip (the controller can get the motion
+            # first): answering it fed the controller a wrong first tick, and the run came out
+            # otherwise (demo clip, G1: ZMP RMS 39 instead of 27 mm, inside 97.1 instead of 100 %)
+            return
         if self.start_tick is None:
             self.start_tick = status.tick
         k = status.tick - self.start_tick

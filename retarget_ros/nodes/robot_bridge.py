@@ -50,6 +50,7 @@ class RobotBridge(Node):
         self.create_subscription(RobotMotionMsg, "/stable_motion", self._on_motion, LATCHED)
         self.lock = threading.Lock()
         self.tick = 0
+        self.clip_id = ""  # the clip the simulator was last reset to
         self.state = self.sim.state()
         self.last_q, self.last_v = self.state.q_joints.copy(), None
         self._wall_t0 = time.monotonic()
@@ -74,6 +75,7 @@ class RobotBridge(Node):
         with self.lock:
             self.state = self.sim.reset(motion.q_full(0), v0)
             self.tick = 0
+            self.clip_id = motion.clip
             self.last_q, self.last_v = self.state.q_joints.copy(), None
             self._wall_t0 = time.monotonic()
         self.get_logger().info(f"reset to the first frame of '{motion.clip}' ({motion.frame_count} frames"
@@ -119,7 +121,7 @@ class RobotBridge(Node):
             sim_t = self.tick / self.rate
             wall = max(time.monotonic() - self._wall_t0, 1e-9)
             msgs = robot_io.encode_state(self.state, self.robot.joint_names, self.tick, sim_t / wall, sim_t,
-                                         zmp_margin=self.sim.zmp_margin(self.state))
+                                         zmp_margin=self.sim.zmp_margin(self.state), clip_id=self.clip_id)
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=msgs["joints"].header.stamp))
         # Joint states last: everything else of the tick is already on its way.

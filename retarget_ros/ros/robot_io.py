@@ -55,7 +55,8 @@ def stamp_key(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float, zmp_margin: float = float("nan")) -> dict:
+def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float, zmp_margin: float = float("nan"),
+                 clip_id: str = "") -> dict:
     stamp = time_msg(sim_time)
     js = JointState(name=list(joint_names), position=state.q_joints.tolist(), velocity=state.v_joints.tolist())
     js.header.stamp = stamp
@@ -85,7 +86,8 @@ def encode_state(state, joint_names, tick: int, rtf: float, sim_time: float, zmp
     out["odom"] = odom
     status = SimStatus(tick=int(tick), sim_time_s=float(sim_time), real_time_factor=float(rtf), fell=bool(state.fallen),
                        fall_reason=state.fall_reason, left_foot_contact=bool(state.contact["left"]),
-                       right_foot_contact=bool(state.contact["right"]), zmp_margin_m=float(zmp_margin))
+                       right_foot_contact=bool(state.contact["right"]), zmp_margin_m=float(zmp_margin),
+                       clip_id=clip_id)
     status.header.stamp = stamp
     out["status"] = status
     return out
