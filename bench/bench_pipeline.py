@@ -5,10 +5,13 @@ The 30 Hz clip is the same dance kept every 4th frame. Frames are mocap frames (
 motion is kept at the clip's rate). Target (issue 5/6): kinematic + dynamic >= 1000 frames/s.
 A conversion of the first second runs before the timing (imports of scipy.signal, pinocchio, ...
 and first calls), so the figures are the steady-state conversion speed; best of --repeat runs.
-Then the dynamic mapping of each clip's kinematic motion side by side with its switches off:
-the reference (pinocchio frame by frame, every reach relief trial run to the end), the batched
-leg kinematics alone, and the default (both on), with the largest joint difference of the
-default's output to the reference's. Then the leg IK of each clip's final targets, sequential
+The conversion uses the second core where safe (retarget_ros/second_core.py: the upper body
+beside the lower, the reach relief rounds beside the second pass); each clip's next line is the
+same conversion on one core, with the second core's gain. Then the dynamic mapping of each
+clip's kinematic motion side by side with its switches off: the reference (pinocchio frame by
+frame, every reach relief trial run to the end, one core), the batched leg kinematics alone
+(one core), one core, and the default (all on), with the largest joint difference of each
+output to the reference's. Then the leg IK of each clip's final targets, sequential
 (every frame warm-started from the one before) against batched
 (bench_kinematic_mapping.leg_ik_side_by_side).
 
@@ -25,6 +28,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +41,9 @@ def dynamic_side_by_side(robot, motion, repeat: int, kinematic_s: float, tag: st
     """Time map_dynamic on ``motion`` with the speed switches of DynamicOptions off and on."""
     from retarget_ros.dynamic_mapping import DynamicOptions, map_dynamic
 
-    variants = {"reference": DynamicOptions(batched_kinematics=False, reach_relief_check_iterations=0),
-                "batched": DynamicOptions(reach_relief_check_iterations=0),
+    variants = {"reference": DynamicOptions(batched_kinematics=False, reach_relief_check_iterations=0, second_core=False),
+                "batched": DynamicOptions(reach_relief_check_iterations=0, second_core=False),
+                "one_core": DynamicOptions(second_core=False),
                 "default": DynamicOptions()}
     best = {k: (np.inf, None) for k in variants}
     for _ in range(repeat):  # interleaved: a shared machine slows them alike
@@ -95,12 +100,15 @@ def main() -> int:
         return against(args)
     use_package_from(args.package_from)
     from bench_kinematic_mapping import leg_ik_side_by_side  # after use_package_from: it imports retarget_ros
+    from retarget_ros.dynamic_mapping import DynamicOptions
+    from retarget_ros.kinematic_mapping import KinematicOptions
     from retarget_ros.pipeline import PipelineOptions, convert_clip
     from retarget_ros.robot_model import RobotModel
     from retarget_ros.ros.clip_source import load_mocap_motion
 
     base = load_mocap_motion(ROOT / "bags" / "cmu_05_02_modern_dance")
     options = PipelineOptions(rate_hz=None, compare_nakaoka=False, perform=False)
+    one_core = replace(options, kinematic=KinematicOptions(second_core=False), dynamic=DynamicOptions(second_core=False))
     convert_clip(base.slice(0, int(base.rate_hz)), args.robot, options)  # warm-up, not timed
     if args.quick:
         base = base.slice(0, int(3 * base.rate_hz))
@@ -111,12 +119,17 @@ def main() -> int:
     if not args.stages_json:
         print(f"{'clip':6} {'frames':>6} " + " ".join(f"{s:>18}" for s in ("human_zmp", "kinematic", "dynamic", "kin+dyn", "total")))
     for name, motion in clips.items():
-        runs = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            res = convert_clip(motion, args.robot, options)
-            runs.append((time.perf_counter() - t0, res))
-        total, res = min(runs, key=lambda r: r[0])
+        best = {}
+        for _ in range(repeat):  # interleaved: a shared machine slows both alike
+            for variant, opt in (("default", options), ("one_core", one_core)):
+                if args.stages_json and variant == "one_core":
+                    continue
+                t0 = time.perf_counter()
+                res = convert_clip(motion, args.robot, opt)
+                dt = time.perf_counter() - t0
+                if variant not in best or dt < best[variant][0]:
+                    best[variant] = (dt, res)
+        total, res = best["default"]
         t = res.metrics["timings_s"]
         n = motion.frame_count
         if args.stages_json:
@@ -127,6 +140,12 @@ def main() -> int:
         print(f"{name:6} {n:6d} " + " ".join(f"{c:12.0f} fr/s" for c in cells))
         for stage, fps in zip(("human_zmp", "kinematic", "dynamic", "kinematic_plus_dynamic", "total"), cells):
             report(f"pipeline_{name}_{stage}_fps", fps, "frames/s", f"{args.robot}, {n} frames of the modern dance")
+        t1 = best["one_core"][1].metrics["timings_s"]
+        kd1 = t1["kinematic_mapping"] + t1["dynamic_mapping"]
+        print(f"{'':29s} one core: kinematic {n / t1['kinematic_mapping']:.0f}, dynamic {n / t1['dynamic_mapping']:.0f}, "
+              f"kin+dyn {n / kd1:.0f} fr/s (the second core: kin+dyn x{kd1 / kd:.2f})")
+        report(f"pipeline_{name}_kinematic_plus_dynamic_one_core_fps", n / kd1, "frames/s",
+               f"{args.robot}, {n} frames of the modern dance, second_core off")
         dynamic_side_by_side(robot, res.kinematic.motion, repeat, t["kinematic_mapping"], f"{name}_{args.robot}")
         leg_ik_side_by_side(robot, res.kinematic.motion, res.kinematic.lower, f"pipeline_{name}_{args.robot}")
     if args.stages_json:

@@ -167,6 +167,7 @@ from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
+from .second_core import beside
 from .small_solve import solve_2x2, spd_solve, transposed
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
@@ -243,6 +244,9 @@ class DynamicOptions:
     # a trial is given up after this many iterations when its unreached frames stay clearly above
     # the kept run's in the same iterations (0: every trial runs to the end)
     reach_relief_check_iterations: int = 4
+    # the relief rounds beside the second pass on the second core, where safe (map_dynamic,
+    # second_core.py; the same result either way)
+    second_core: bool = True
 
 
 @dataclass
@@ -903,15 +907,35 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     again from that motion; a round is kept only if it leaves _relief_margin fewer frames
     unreached (or none). A round clearly behind the kept run after
     ``reach_relief_check_iterations`` iterations is given up there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
-    (module doc); the result says which run it is (its last message)."""
+    (module doc); the result says which run it is (its last message).
+
+    The relief rounds and the second pass both start from the first pass only (the second pass
+    maps the input motion, not a relieved one), so with ``second_core`` the rounds run in a
+    forked child on the second core while this process runs the second pass, wherever the first
+    pass says both will run (second_core.py; the result is the same as one after the other)."""
     opt = options or DynamicOptions()
     strong = _second_pass_options(opt)
     # the second pass iterates like the first until its feedback starts: it resumes from there
     shared = _SharedStart(strong.feedback_start_m) if opt.second_pass_below is not None else None
-    res = _map_with_reach_relief(motion, robot, opt, shared)
-    if (opt.second_pass_below is not None and res.status != "diverged"
-            and res.zmp_in_support_fraction < opt.second_pass_below):
-        trial = _map_dynamic_once(motion, robot, strong, resume=shared if shared.iteration else None)
+    first = _map_dynamic_once(motion, robot, opt, shared=shared)
+
+    def second_pass() -> DynamicResult:
+        return _map_dynamic_once(motion, robot, strong, resume=shared if shared.iteration else None)
+
+    def second_pass_needed(res: DynamicResult) -> bool:
+        return (opt.second_pass_below is not None and res.status != "diverged"
+                and res.zmp_in_support_fraction < opt.second_pass_below)
+
+    trial = None
+    if second_pass_needed(first) and _relief_step(first, motion, opt, np.zeros(motion.frame_count)) is not None:
+        rounds = beside(_reach_relief_rounds, motion, robot, opt, first, enabled=opt.second_core)
+        if rounds.forked:
+            trial = second_pass()  # meanwhile; dropped below if the relief rounds make it unneeded
+        res = rounds.result()
+    else:
+        res = _reach_relief_rounds(motion, robot, opt, first)
+    if second_pass_needed(res):
+        trial = trial or second_pass()
         better = (trial.status != "diverged"
                   and (trial.zmp_in_support_fraction, -trial.zmp_rms_error_m) > (res.zmp_in_support_fraction, -res.zmp_rms_error_m))
         note = (f"second pass (ZMP feedback up to {1e3 * opt.second_pass_feedback_max_m:.0f} mm per correction): "
@@ -935,29 +959,33 @@ def _second_pass_options(opt: DynamicOptions) -> DynamicOptions:
                    feedback_accept="inside", second_pass_below=None, smooth_constrained_s=0.0)
 
 
-def _map_with_reach_relief(motion: RobotMotion, robot, opt: DynamicOptions,
-                           shared: _SharedStart | None = None) -> DynamicResult:
-    """The mapping and its reach relief rounds (map_dynamic); its first pass records ``shared``."""
-    res = _map_dynamic_once(motion, robot, opt, shared=shared)
+def _relief_step(res: DynamicResult, motion: RobotMotion, opt: DynamicOptions, lowered: np.ndarray) -> np.ndarray | None:
+    """How much more a reach relief round after ``res`` lowers the pelvis per frame (None: no
+    round: nothing unreached, nothing left of reach_relief_max_m, or a diverged run)."""
+    if opt.reach_relief_rounds <= 0 or res.com_desired is None or res.status == "diverged":
+        return None
+    short = np.linalg.norm(res.motion.com[:, :2] - res.com_desired[:, :2], axis=1)
+    need = np.where(short > UNREACHED_M, short, 0.0)
+    if not need.any():
+        return None
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+    sigma = max(1.0, opt.reach_relief_sigma_s * motion.rate_hz)
+    window = maximum_filter1d(need, size=int(4 * sigma) + 1, mode="nearest")
+    step = np.maximum(np.minimum(gaussian_filter1d(window, sigma, mode="nearest"), opt.reach_relief_max_m - lowered), 0.0)
+    return step if step.max() >= 1e-3 else None
+
+
+def _reach_relief_rounds(motion: RobotMotion, robot, opt: DynamicOptions, res: DynamicResult) -> DynamicResult:
+    """The reach relief rounds (map_dynamic) after the first pass ``res``: the kept run."""
     lowered = np.zeros(motion.frame_count)
     # a lowered pelvis moves the soles of the input's leg angles: from here the soles are targets
     feet = {k: getattr(res.motion, k) for k in ("left_foot_position", "left_foot_quat", "right_foot_position",
                                                  "right_foot_quat")}
     opt_relief = replace(opt, foot_targets="motion")
     for rnd in range(max(0, opt.reach_relief_rounds)):
-        if res.com_desired is None or res.status == "diverged":
-            break
-        short = np.linalg.norm(res.motion.com[:, :2] - res.com_desired[:, :2], axis=1)
-        need = np.where(short > UNREACHED_M, short, 0.0)
-        if not need.any():
-            break
-        from scipy.ndimage import gaussian_filter1d, maximum_filter1d
-
-        sigma = max(1.0, opt.reach_relief_sigma_s * motion.rate_hz)
-        window = maximum_filter1d(need, size=int(4 * sigma) + 1, mode="nearest")
-        step = np.minimum(gaussian_filter1d(window, sigma, mode="nearest"), opt.reach_relief_max_m - lowered)
-        step = np.maximum(step, 0.0)
-        if step.max() < 1e-3:
+        step = _relief_step(res, motion, opt, lowered)
+        if step is None:
             break
         pelvis = np.asarray(motion.pelvis_position, float).copy()
         pelvis[:, 2] -= lowered + step

@@ -20,7 +20,10 @@ Stages (timed in ``report.timing_s``):
 4. ``upper``: torso/head/arms (upper_body_ik.map_upper_body), then (not in the paper,
    ``upper_filter_hz`` 5 Hz, None: off) a zero-phase low-pass of those joint angles: the
    knot-to-knot IK convergence gives the arms ~1000 rad/s^2 at the clip start and near limits
-   (metres of multibody-ZMP error). The hand error is reported before this filter.
+   (metres of multibody-ZMP error). The hand error is reported before this filter. The arms do
+   not depend on the legs: with ``second_core`` (on) this stage runs in a forked child while
+   ``lower`` runs, where that is safe (second_core.py; the same result), and ``upper`` times only
+   the wait for it.
 5. ``zmp``: desired ZMP by projection (Eq. 6 + cubic blends, zmp_mapping.project_zmp); the
    Nakaoka baseline is computed too (``result.zmp_nakaoka``).
 6. ``verify``: whole-body FK of the result for the report (limits, slide, floor height).
@@ -58,6 +61,7 @@ from .nearest_rotation import nearest_rotations
 from .pivots import PivotOptions, YawTransform, find_pivots
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
+from .second_core import beside
 from .support_phases import SupportOptions, SupportResult, detect_support
 from .support_polygon import lowest_corner_z, matrix_to_quat
 from .upper_body_ik import (
@@ -85,6 +89,7 @@ class KinematicOptions:
     upper_filter_hz: float | None = 5.0  # zero-phase low-pass of the upper-body joint angles after the IK (not in the paper; None: off)
     pivots: PivotOptions | None = field(default_factory=PivotOptions)  # turns on a supporting foot taken out of the actor motion (retarget_ros.pivots; None: off)
     verify: bool = True  # whole-body FK checks for the report
+    second_core: bool = True  # the upper body beside the lower body on the second core, where safe (second_core.py; the same result)
     clip: str = ""
 
 
@@ -322,6 +327,18 @@ def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray
 # The mapping
 # --------------------------------------------------------------------------------------------
 
+def _map_upper(upper_h, robot: RobotModel, rate: float, o: KinematicOptions) -> UpperBodyResult:
+    """The upper body's joint angles: map_upper_body, then the upper_filter_hz low-pass."""
+    up = map_upper_body(upper_h, robot, rate, o.upper)
+    if o.upper_filter_hz:
+        # knot-to-knot IK convergence at the clip start and near limits gives the arms accelerations
+        # of ~1000 rad/s^2 (metres of multibody-ZMP error); the low-pass keeps the motion, drops those
+        for g in up.q:
+            ch_lo, ch_hi = robot.q_lower[up.joint_ids[g]], robot.q_upper[up.joint_ids[g]]
+            up.q[g] = np.clip(_lowpass(up.q[g], rate, o.upper_filter_hz), ch_lo, ch_hi)
+    return up
+
+
 def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.ndarray,
                   options: KinematicOptions | None = None) -> KinematicResult:
     """Map an actor motion onto ``robot`` (paper Sec. III). See the module docstring."""
@@ -362,19 +379,14 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
                                  lower_raw.contact_points)
     timing["support"] = time.perf_counter() - t0
 
+    # the arms do not depend on the legs: on the second core meanwhile, where safe (second_core.py)
+    upper_job = beside(_map_upper, upper_h, robot, rate, o, enabled=o.second_core)
     t0 = time.perf_counter()
     low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower)
     timing["lower"] = time.perf_counter() - t0
-
     t0 = time.perf_counter()
-    up = map_upper_body(upper_h, robot, rate, o.upper)
-    if o.upper_filter_hz:
-        # knot-to-knot IK convergence at the clip start and near limits gives the arms accelerations
-        # of ~1000 rad/s^2 (metres of multibody-ZMP error); the low-pass keeps the motion, drops those
-        for g in up.q:
-            ch_lo, ch_hi = robot.q_lower[up.joint_ids[g]], robot.q_upper[up.joint_ids[g]]
-            up.q[g] = np.clip(_lowpass(up.q[g], rate, o.upper_filter_hz), ch_lo, ch_hi)
-    timing["upper"] = time.perf_counter() - t0
+    up = upper_job.result()
+    timing["upper"] = time.perf_counter() - t0  # with the second core: the wait after ``lower``
 
     t0 = time.perf_counter()
     zmp_d = project_zmp(zxy, sup.support, sup.footprints, low.footprints, rate, o.zmp_blend_s, o.zmp_clamp)

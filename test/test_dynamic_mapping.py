@@ -597,9 +597,8 @@ def test_a_reach_relief_round_is_kept_only_for_a_clear_gain(monkeypatch):
 
     for first, trial, kept in ((30, 29, False), (30, 26, False), (30, 25, True), (200, 181, False), (200, 180, True),
                                (4, 1, False), (4, 0, True)):
-        runs = iter([run(first), run(trial)])
-        monkeypatch.setattr(dm, "_map_dynamic_once", lambda *a, **k: next(runs))
+        monkeypatch.setattr(dm, "_map_dynamic_once", lambda *a, trial=run(trial), **k: trial)
         monkeypatch.setattr(dm, "replace", lambda obj, **kw: obj)
-        res = dm._map_with_reach_relief(motion, None, DynamicOptions(reach_relief_rounds=1))
+        res = dm._reach_relief_rounds(motion, None, DynamicOptions(reach_relief_rounds=1), run(first))
         assert (res.com_unreached_frames == trial) == kept, (first, trial)
         assert any(("not kept" in m) != kept for m in res.messages)
