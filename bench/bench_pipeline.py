@@ -108,7 +108,9 @@ def main() -> int:
 
     base = load_mocap_motion(ROOT / "bags" / "cmu_05_02_modern_dance")
     options = PipelineOptions(rate_hz=None, compare_nakaoka=False, perform=False)
-    one_core = replace(options, kinematic=KinematicOptions(second_core=False), dynamic=DynamicOptions(second_core=False))
+    one_core = None  # --stages-json times the default only (an --against checkout may predate second_core)
+    if not args.stages_json:
+        one_core = replace(options, kinematic=KinematicOptions(second_core=False), dynamic=DynamicOptions(second_core=False))
     convert_clip(base.slice(0, int(base.rate_hz)), args.robot, options)  # warm-up, not timed
     if args.quick:
         base = base.slice(0, int(3 * base.rate_hz))
@@ -122,7 +124,7 @@ def main() -> int:
         best = {}
         for _ in range(repeat):  # interleaved: a shared machine slows both alike
             for variant, opt in (("default", options), ("one_core", one_core)):
-                if args.stages_json and variant == "one_core":
+                if opt is None:
                     continue
                 t0 = time.perf_counter()
                 res = convert_clip(motion, args.robot, opt)
