@@ -89,6 +89,25 @@ def test_foot_impedance_sign_and_static_offset():
     assert fd["left"] == pytest.approx(0.75 * w) and fd["right"] == pytest.approx(0.25 * w)
 
 
+def test_a_foot_planned_in_swing_yields_on_the_softer_swing_spring():
+    """A planned swing foot the floor presses (the plan holds it under the floor) yields by
+    F / swing_stiffness; from its touch-down the landing's stiffness acts; without swing gains
+    the landing's spring acts in swing too."""
+    imp = FootImpedance(stiffness=30000.0, damping=1500.0, swing_stiffness=5000.0, swing_damping=600.0, max_offset=0.02)
+    pressed, planned = {"left": 50.0, "right": 0.0}, {"left": 0.0, "right": 0.0}
+    for _ in range(3000):
+        off = imp.update(0.002, pressed, planned, swinging={"left": True, "right": True})
+    assert off["left"][0] == pytest.approx(50.0 / 5000.0, rel=1e-3) and off["right"][0] == pytest.approx(0.0, abs=1e-12)
+    for _ in range(3000):
+        off = imp.update(0.002, pressed, planned, swinging={"left": False, "right": False})
+    assert off["left"][0] == pytest.approx(50.0 / 30000.0, rel=1e-3)
+    stiff = FootImpedance(stiffness=30000.0, damping=1500.0)
+    for _ in range(3000):
+        off = stiff.update(0.002, pressed, planned, swinging={"left": True, "right": True})
+    assert off["left"][0] == pytest.approx(50.0 / 30000.0, rel=1e-3)
+    assert default_gains()["foot_impedance"]["swing_stiffness"] < default_gains()["foot_impedance"]["stiffness"]
+
+
 def test_gains_file_and_open_loop(g1, sway):
     gains = load_gains()
     assert gains["pelvis_zmp"]["zmp_sign"] == 1.0 and gains["enabled"]["orientation"] is True

@@ -54,6 +54,8 @@
         rot_stiffness: 300.0
         max_angle: 0.1
         landing_window_s: 0.3   # s after a planned touch-down during which the force error acts
+        swing_stiffness: 5000.0  # N/m: the height spring while the foot is planned in swing (not in the paper:
+        swing_damping: 600.0    # N s/m  an early contact lifts the foot; balance/foot_impedance.py)
       # Swing-foot height guard (not in the paper; retarget_ros/balance/swing_guard.py): the swing
       # target is raised by the integrated shortfall of the measured (IMU + encoders, stance sole's
       # lowest corner on the floor) vs the planned lowest-corner height of the swing sole.

@@ -78,3 +78,5 @@
       foot_impedance:
         rotational: true    # landing sole yields in roll/pitch to its ankle torque
         stance_rotational: true  # ... and the stance sole to its torque error against the planned CoP
+        swing_stiffness: 30000.0  # the landing's spring in swing too: the soft default (5000) cost the walk
+        swing_damping: 1500.0     # (G1 measured inside 89.8 -> 69.6 %, a fall at 250 Hz; Talos 5 of 5 rates fall)

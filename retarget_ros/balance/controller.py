@@ -429,7 +429,8 @@ class BalanceController:
             if self.foot_impedance.stance_rotational:
                 tau_des = {f: self._planned_cop_torque(f, des, fd[f], foot_pos[f], foot_R[f]) for f in FEET}
             off = self.foot_impedance.update(dt, f_in, fd, torques, hold={f: not active[f] for f in FEET},
-                                             torque_desired=tau_des)
+                                             torque_desired=tau_des,
+                                             swinging={f: not des.support & FOOT_BIT[f] for f in FEET})
             for f in FEET:
                 dz, dr, dp = off[f]
                 foot_pos[f][2] += dz

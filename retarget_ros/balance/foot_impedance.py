@@ -19,6 +19,18 @@ harder than planned) sees F_meas > F_des and yields upwards, then returns to the
 the spring: the landing impact is absorbed. In stance the same law shares the load as planned.
 Sign check (unit test): a constant excess force gives the static offset (F_meas - F_des)/K > 0.
 
+Swing compliance (``swing_stiffness`` / ``swing_damping``, not in the paper; None: the landing's
+K and B): while a foot is planned in swing its height spring is softer, so a contact the plan did
+not expect lifts the foot instead of loading it. The CMU modern dance's gliding left foot
+(4.65-5.2 s) is planned 0-4 mm above the floor, then up to 14 mm under it (the ankle pitch at its
+limit): with K = 30000 N/m the simulated G1 stood on it (443 N at 4.83 s, more than on the stance
+foot) and fell over its toe. Measured with 5000 N/m / 600 N s/m (bench_real_clips, fall time
+median over 200/250/333 Hz, before -> after): G1 modern dance 5.86 -> 6.44 s (open loop 6.09 s),
+salsa 1.95 -> 1.98 s; Talos salsa 1.67 -> 2.04 s, modern 6.22 -> 6.18 s; the demo clip measured
+inside G1 99.8 -> 99.9 %, Talos 99.6 -> 99.2 %; FunctionalWalk (falls at 0.7 s either way).
+The walk preset keeps the stiff spring: soft, its G1 walk's measured ZMP went 89.8 -> 69.6 %
+inside and the Talos fell at 5 of 5 rates (2 before).
+
 The state is integrated semi-implicitly (velocity first) at the control period; offsets are
 clamped to +-``max_offset`` / +-``max_angle``. Roll/pitch compliance (``rotational``) makes the
 ankle yield to its torque about the sole centre (tau_des = 0); off by default because in double
@@ -63,9 +75,12 @@ class _MSD:
         self.x = 0.0
         self.v = 0.0
 
-    def step(self, dt, f):
+    def step(self, dt, f, K=None, B=None):
+        """One tick with force ``f``; ``K``, ``B``: this tick's stiffness and damping (None: the own)."""
+        K = self.K if K is None else K
+        B = self.B if B is None else B
         # damping implicit (unconditionally stable for any B), spring explicit
-        self.v = (self.v + dt * (f - self.K * self.x) / self.M) / (1.0 + dt * self.B / self.M)
+        self.v = (self.v + dt * (f - K * self.x) / self.M) / (1.0 + dt * B / self.M)
         self.x += self.v * dt
         if abs(self.x) > self.limit:
             self.x = float(np.clip(self.x, -self.limit, self.limit))
@@ -76,9 +91,12 @@ class _MSD:
 class FootImpedance:
     def __init__(self, mass=10.0, damping=1500.0, stiffness=30000.0, max_offset=0.02, rotational=False,
                  rot_inertia=0.5, rot_damping=30.0, rot_stiffness=300.0, max_angle=0.1, landing_window_s=0.3,
-                 stance_rotational=False):
+                 stance_rotational=False, swing_stiffness=None, swing_damping=None):
         self.params = dict(mass=mass, damping=damping, stiffness=stiffness, max_offset=max_offset, rotational=rotational,
                            rot_inertia=rot_inertia, rot_damping=rot_damping, rot_stiffness=rot_stiffness, max_angle=max_angle)
+        # the height spring of a foot planned in swing (None: the landing's): see the module doc
+        self.swing_gains = (None if swing_stiffness is None else float(swing_stiffness),
+                            None if swing_damping is None else float(swing_damping))
         self.rotational = bool(rotational)
         self.stance_rotational = bool(stance_rotational)
         self.reset()
@@ -90,14 +108,15 @@ class FootImpedance:
         self.last = {}
 
     def update(self, dt: float, force_measured: dict, force_desired: dict, torque_measured: dict | None = None,
-               hold: dict | None = None, torque_desired: dict | None = None) -> dict:
+               hold: dict | None = None, torque_desired: dict | None = None, swinging: dict | None = None) -> dict:
         """Returns per foot (dz (m, up), droll, dpitch (rad, about the sole x/y axes)).
 
         ``force_measured``/``force_desired``: foot -> normal force (N). ``torque_measured``: foot
         -> sole-frame torque (3,) about the sole centre (for the rotational part). ``hold``: foot ->
         True to keep that foot's offsets unchanged this tick (with ``stance_rotational`` only the
         height is held: the sole keeps yielding to ``torque_measured - torque_desired``, foot ->
-        (roll, pitch) torque of the planned centre of pressure; None: 0).
+        (roll, pitch) torque of the planned centre of pressure; None: 0). ``swinging``: foot -> True
+        while it is planned in swing (its height spring is then swing_stiffness / swing_damping).
         """
         out = {}
         for f in FEET:
@@ -113,7 +132,8 @@ class FootImpedance:
                     r.v = 0.0
                 out[f] = (self.z[f].x, self.rot[f][0].x, self.rot[f][1].x)
                 continue
-            dz = self.z[f].step(dt, float(force_measured[f]) - float(force_desired[f]))
+            K, B = self.swing_gains if swinging and swinging.get(f) else (None, None)
+            dz = self.z[f].step(dt, float(force_measured[f]) - float(force_desired[f]), K, B)
             dr = dp = 0.0
             if (self.rotational or self.stance_rotational) and torque_measured is not None:
                 t = np.asarray(torque_measured[f], float)
