@@ -935,7 +935,8 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     else:
         res = _reach_relief_rounds(motion, robot, opt, first)
     if second_pass_needed(res):
-        trial = trial or second_pass()
+        if trial is None:  # not computed beside the relief rounds
+            trial = second_pass()
         better = (trial.status != "diverged"
                   and (trial.zmp_in_support_fraction, -trial.zmp_rms_error_m) > (res.zmp_in_support_fraction, -res.zmp_rms_error_m))
         note = (f"second pass (ZMP feedback up to {1e3 * opt.second_pass_feedback_max_m:.0f} mm per correction): "
