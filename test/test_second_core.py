@@ -62,8 +62,8 @@ def test_a_child_that_dies_is_not_lost_work(capfd):
 
 
 def test_switched_off_the_work_runs_in_the_caller(monkeypatch):
-    for job in (second_core.beside(_pid_and_square, 3, enabled=False),):
-        assert not job.forked and job.result() == (PARENT, 9)
+    job = second_core.beside(_pid_and_square, 3, enabled=False)
+    assert not job.forked and job.result() == (PARENT, 9)
     monkeypatch.setenv(second_core.ENV_SWITCH, "0")
     assert not second_core.available()
     job = second_core.beside(_pid_and_square, 2)

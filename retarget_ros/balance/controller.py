@@ -416,8 +416,10 @@ class BalanceController:
             # the stance (in stance, force-difference feedback tilts the body the wrong way)
             active = {}
             f_in = {}
+            swinging = {}
             for i, f in enumerate(FEET):
                 planned_down = bool(des.support & FOOT_BIT[f])
+                swinging[f] = not planned_down
                 if planned_down and self._down_since[f] is None:
                     self._down_since[f] = t
                 elif not planned_down:
@@ -429,8 +431,7 @@ class BalanceController:
             if self.foot_impedance.stance_rotational:
                 tau_des = {f: self._planned_cop_torque(f, des, fd[f], foot_pos[f], foot_R[f]) for f in FEET}
             off = self.foot_impedance.update(dt, f_in, fd, torques, hold={f: not active[f] for f in FEET},
-                                             torque_desired=tau_des,
-                                             swinging={f: not des.support & FOOT_BIT[f] for f in FEET})
+                                             torque_desired=tau_des, swinging=swinging)
             for f in FEET:
                 dz, dr, dp = off[f]
                 foot_pos[f][2] += dz
