@@ -5,8 +5,9 @@ The 30 Hz clip is the same dance kept every 4th frame. Frames are mocap frames (
 motion is kept at the clip's rate). Target (issue 5/6): kinematic + dynamic >= 1000 frames/s.
 A conversion of the first second runs before the timing (imports of scipy.signal, pinocchio, ...
 and first calls), so the figures are the steady-state conversion speed; best of --repeat runs.
-The conversion uses the second core where safe (retarget_ros/second_core.py: the upper body
-beside the lower, the reach relief rounds beside the second pass); each clip's next line is the
+The conversion uses the second core where safe (retarget_ros/second_core.py: the upper body and
+the right leg beside the left leg, the dynamic mapping's second pass beside the first pass's end
+and the reach relief rounds); each clip's next line is the
 same conversion on one core, with the second core's gain. Then the dynamic mapping of each
 clip's kinematic motion side by side with its switches off: the reference (pinocchio frame by
 frame, every reach relief trial run to the end, one core), the batched leg kinematics alone

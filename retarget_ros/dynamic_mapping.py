@@ -148,11 +148,15 @@ joint. G1, CMU modern dance (1123 frames): 1.5 s -> 0.45 s (bench/bench_pipeline
 pass iterates like the first until its feedback starts (at a 1 cm step, the first's at 2 mm): it
 takes the first pass's setup and resumes from its state at the top of the last iteration both run
 alike (_SharedStart; the same result to the bit), 3-8 of its 20 iterations on the real clips.
+With ``second_core`` it starts there in a forked child (map_dynamic), so on two cores the first
+pass's feedback iterations and the reach relief rounds run while it does (30 Hz modern dance: the
+dynamic stage 0.168 -> 0.132 s, bench_pipeline --against).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
 
@@ -909,15 +913,18 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     ``reach_relief_check_iterations`` iterations is given up there (module doc). Then, below ``second_pass_below`` inside, the strong-feedback second pass
     (module doc); the result says which run it is (its last message).
 
-    The relief rounds and the second pass both start from the first pass only (the second pass
-    maps the input motion, not a relieved one), so with ``second_core`` the rounds run in a
-    forked child on the second core while this process runs the second pass, wherever the first
-    pass says both will run (second_core.py; the result is the same as one after the other)."""
+    The second pass depends on the first only through the shared start (_SharedStart), and the
+    relief rounds only on the first pass's result (the second pass maps the input motion, not a
+    relieved one). So with ``second_core`` the second pass starts in a forked child on the second
+    core where the two passes part, while this process finishes the first pass and runs the relief
+    rounds; the child is dropped if the second pass turns out unneeded. Where the passes never
+    part (the first pass ended before its feedback), the rounds run in the child beside the second
+    pass instead. Either way the result is the same as one after the other (second_core.py)."""
     opt = options or DynamicOptions()
     strong = _second_pass_options(opt)
     # the second pass iterates like the first until its feedback starts: it resumes from there
     shared = _SharedStart(strong.feedback_start_m) if opt.second_pass_below is not None else None
-    first = _map_dynamic_once(motion, robot, opt, shared=shared)
+    early = []  # the second pass, started where the passes part
 
     def second_pass() -> DynamicResult:
         return _map_dynamic_once(motion, robot, strong, resume=shared if shared.iteration else None)
@@ -926,8 +933,22 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
         return (opt.second_pass_below is not None and res.status != "diverged"
                 and res.zmp_in_support_fraction < opt.second_pass_below)
 
+    if shared is not None and opt.second_core:
+        shared.on_part = lambda: early.append(beside(second_pass))
+    try:
+        first = _map_dynamic_once(motion, robot, opt, shared=shared)
+    except BaseException:
+        for job in early:
+            job.cancel()
+        raise
     trial = None
-    if second_pass_needed(first) and _relief_step(first, motion, opt, np.zeros(motion.frame_count)) is not None:
+    if early and early[0].forked:
+        res = _reach_relief_rounds(motion, robot, opt, first)  # meanwhile
+        if second_pass_needed(res):
+            trial = early[0].result()
+        else:
+            early[0].cancel()
+    elif second_pass_needed(first) and _relief_step(first, motion, opt, np.zeros(motion.frame_count)) is not None:
         rounds = beside(_reach_relief_rounds, motion, robot, opt, first, enabled=opt.second_core)
         if rounds.forked:
             trial = second_pass()  # meanwhile; dropped below if the relief rounds make it unneeded
@@ -1067,6 +1088,7 @@ class _SharedStart:
     pelvis step of an iteration is below its ``feedback_start_m``), and the later pass would not
     have fed back at the end of the iterations before."""
     feedback_start_m: float  # the later pass's
+    on_part: Callable[[], None] | None = None  # called where the passes part (the later pass can start)
     setup: _PassSetup | None = None
     iteration: int = 0  # resume at the top of this iteration (0: nothing recorded)
     state: tuple = ()  # the loop state there (see _map_dynamic_once)
@@ -1240,6 +1262,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
         if change <= best[0]:
             best = (change, q.copy())
         if shared is not None and fb_active and step_max < max(opt.feedback_start_m, shared.feedback_start_m):
+            if shared.on_part is not None:
+                shared.on_part()
             shared = None  # one of the two passes feeds back at the end of this iteration: they part here
         fb_change = 0.0
         if fb_active:

@@ -23,7 +23,10 @@ Stages (timed in ``report.timing_s``):
    (metres of multibody-ZMP error). The hand error is reported before this filter. The arms do
    not depend on the legs: with ``second_core`` (on) this stage runs in a forked child while
    ``lower`` runs, where that is safe (second_core.py; the same result), and ``upper`` times only
-   the wait for it.
+   the wait for it. ``lower`` then solves its right leg in another child beside the left one
+   (lower_body._both_legs): the left leg's IK is the longer (on the 30 Hz modern dance 228 of 281
+   frames out of reach before the pelvis fix, each warm-started from the one before), so the two
+   children share the second core while the left leg has the first.
 5. ``zmp``: desired ZMP by projection (Eq. 6 + cubic blends, zmp_mapping.project_zmp); the
    Nakaoka baseline is computed too (``result.zmp_nakaoka``).
 6. ``verify``: whole-body FK of the result for the report (limits, slide, floor height).
@@ -89,7 +92,7 @@ class KinematicOptions:
     upper_filter_hz: float | None = 5.0  # zero-phase low-pass of the upper-body joint angles after the IK (not in the paper; None: off)
     pivots: PivotOptions | None = field(default_factory=PivotOptions)  # turns on a supporting foot taken out of the actor motion (retarget_ros.pivots; None: off)
     verify: bool = True  # whole-body FK checks for the report
-    second_core: bool = True  # the upper body beside the lower body on the second core, where safe (second_core.py; the same result)
+    second_core: bool = True  # the upper body and the right leg beside the left leg on the second core, where safe (second_core.py; the same result)
     clip: str = ""
 
 
@@ -382,7 +385,7 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     # the arms do not depend on the legs: on the second core meanwhile, where safe (second_core.py)
     upper_job = beside(_map_upper, upper_h, robot, rate, o, enabled=o.second_core)
     t0 = time.perf_counter()
-    low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower)
+    low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower, second_core=o.second_core)
     timing["lower"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     up = upper_job.result()

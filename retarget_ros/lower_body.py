@@ -177,6 +177,7 @@ from .footprint import FEET, Footprint
 from .nearest_rotation import nearest_rotations
 from .robot_model import RobotModel, as_se3, rot_z
 from .rowwise import row_max_abs
+from .second_core import beside
 from .support_polygon import lowest_corner_z
 
 # --------------------------------------------------------------------------------------------
@@ -764,9 +765,20 @@ def _heading_and_footprint_yaws(human_fps: list[Footprint], actor_heading: np.nd
     return out, heading, infeasible, n_clamped, n_refoot
 
 
+def _both_legs(solve, second_core: bool) -> dict:
+    """foot -> ``solve(foot)`` for both feet. The legs' IK do not depend on each other, so with
+    ``second_core`` the right leg is solved in a forked child meanwhile, where safe
+    (second_core.py; the same result)."""
+    right = beside(solve, "right", enabled=second_core)
+    left = solve("left")
+    return {"left": left, "right": right.result()}
+
+
 def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: RobotModel, rate_hz: float,
-                   options: LowerBodyOptions | None = None, solve_ik: bool = True) -> LowerBodyResult:
-    """Robot pelvis and sole trajectories (Eqs. 2-5) and, if ``solve_ik``, the leg joint angles."""
+                   options: LowerBodyOptions | None = None, solve_ik: bool = True,
+                   second_core: bool = False) -> LowerBodyResult:
+    """Robot pelvis and sole trajectories (Eqs. 2-5) and, if ``solve_ik``, the leg joint angles
+    (``second_core``: the two legs side by side, _both_legs)."""
     o = options or LowerBodyOptions()
     T = len(human.pelvis_pos)
     k_default = robot.leg_length / human.leg_length
@@ -1002,24 +1014,27 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
                           swing_yaw_limited=swing_yaw_limited, yaw_rate_infeasible=heading_infeasible,
                           refoot_yaw_limited_footprints=n_refoot_limited, heel_rise_frames=heel_rise_frames)
     if solve_ik:
+        def first_pass(f: str):
+            return leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],
+                                     rate_hz=rate_hz, swing_rot_weight=o.swing_rot_weight)
+
+        legs = _both_legs(first_pass, second_core)
         for f in FEET:
-            q, ep, er, ok = leg_ik_trajectory(robot, pel, pelvis_R, foot_pos[f], foot_R[f], f, restart_mask=stance[f],
-                                              rate_hz=rate_hz,
-                                              swing_rot_weight=o.swing_rot_weight)
+            q, ep, er, ok = legs[f]
             res.leg_q[f] = q
             res.leg_position_error[f] = ep
             res.leg_rotation_error[f] = er
             res.unreachable[f] = ~ok
         if o.pelvis_fix:
             for _ in range(o.pelvis_fix_passes):
-                if not _pelvis_fix_pass(robot, res, stance, rate_hz, o):
+                if not _pelvis_fix_pass(robot, res, stance, rate_hz, o, second_core):
                     break
             if o.pelvis_fix_smooth_s > 0.05 and _stance_bad(res, stance).any():
                 # what the wide windows left: the original narrow (0.05 s) windows, stance feet first
                 from dataclasses import replace as _replace
                 o_narrow = _replace(o, pelvis_fix_smooth_s=0.05)
                 for _ in range(o.pelvis_fix_passes):
-                    if not _pelvis_fix_pass(robot, res, stance, rate_hz, o_narrow):
+                    if not _pelvis_fix_pass(robot, res, stance, rate_hz, o_narrow, second_core):
                         break
         if o.smooth_pelvis_hz or o.smooth_swing_hz:
             smooth_legs(robot, res, stance, rate_hz, o)
@@ -1556,9 +1571,11 @@ def _joint_pelvis_solve(robot: RobotModel, p_pel: np.ndarray, R_pel: np.ndarray,
     return cur[:, :6], {f: cur[:, sl[f]] for f in FEET}
 
 
-def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: LowerBodyOptions) -> bool:
+def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate_hz: float, o: LowerBodyOptions,
+                     second_core: bool = False) -> bool:
     """Where a STANCE foot cannot be reached, move the pelvis (smoothly, in windows) so that it
-    can; re-solve the legs there. Returns False when nothing was to fix."""
+    can; re-solve the legs there (``second_core``: the two legs side by side, _both_legs).
+    Returns False when nothing was to fix."""
     from scipy.ndimage import gaussian_filter1d
     T = len(res.pelvis_pos)
     bad = _stance_bad(res, stance)
@@ -1605,19 +1622,27 @@ def _pelvis_fix_pass(robot: RobotModel, res: LowerBodyResult, stance: dict, rate
     if res.pelvis_correction is None:
         res.pelvis_correction = np.zeros((T, 6))
     improved = False
-    # apply window by window; keep a window's change only if its worst stance error went down
-    for a, b in runs(window):
-        sl = slice(a, b + 1)
-        pel = res.pelvis_pos[sl] + corr[sl, :3]
+    windows = [slice(a, b + 1) for a, b in runs(window)]
+    moved = []  # per window: the moved pelvis (positions, rotations)
+    for sl in windows:
         Rw = res.pelvis_R[sl].copy()
         for j in np.flatnonzero(np.linalg.norm(corr[sl, 3:], axis=1) > 1e-9):
-            Rw[j] = pin.exp3(corr[a + j, 3:]) @ Rw[j]
-        new = {}
-        for f in FEET:
-            seed = res.leg_q[f][a - 1] if a > 0 else None
-            new[f] = leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f, seed,
-                                       restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight,
-                                       q_init=res.leg_q[f][sl], rate_hz=rate_hz)
+            Rw[j] = pin.exp3(corr[sl.start + j, 3:]) @ Rw[j]
+        moved.append((res.pelvis_pos[sl] + corr[sl, :3], Rw))
+
+    def resolved(f: str) -> list:
+        """The leg ``f`` re-solved in every window (from the frame before each: windows are apart,
+        so none of these is changed by applying another window)."""
+        return [leg_ik_trajectory(robot, pel, Rw, res.foot_pos[f][sl], res.foot_R[f][sl], f,
+                                  res.leg_q[f][sl.start - 1] if sl.start > 0 else None,
+                                  restart_mask=stance[f][sl], swing_rot_weight=o.swing_rot_weight,
+                                  q_init=res.leg_q[f][sl], rate_hz=rate_hz)
+                for sl, (pel, Rw) in zip(windows, moved)]
+
+    legs = _both_legs(resolved, second_core)
+    # apply window by window; keep a window's change only if its worst stance error went down
+    for i, (sl, (pel, Rw)) in enumerate(zip(windows, moved)):
+        new = {f: legs[f][i] for f in FEET}
 
         def worst(errs, sl=sl):
             return max(float(np.max((ep + ROT_WEIGHT * er)[stance[f][sl]], initial=0.0)) for f, (ep, er) in errs.items())

@@ -84,29 +84,30 @@ def test_a_cancelled_child_is_killed_and_reaped():
 
 
 def _recording(monkeypatch, module) -> list:
-    """The Beside objects ``module`` makes from here on."""
+    """The Beside objects ``module`` makes from here on, each as (the function's name, job)."""
     jobs = []
 
-    def recording_beside(*args, **kwargs):
-        jobs.append(second_core.beside(*args, **kwargs))
-        return jobs[-1]
+    def recording_beside(fn, *args, **kwargs):
+        jobs.append((fn.__name__, second_core.beside(fn, *args, **kwargs)))
+        return jobs[-1][1]
 
     monkeypatch.setattr(module, "beside", recording_beside)
     return jobs
 
 
-def test_dynamic_mapping_is_the_same_with_the_relief_rounds_on_the_second_core(monkeypatch):
+def test_dynamic_mapping_is_the_same_with_the_second_pass_on_the_second_core(monkeypatch):
     # the ZMP far beyond the feet: unreached CoM frames (a relief round) and a plan below 99 %
-    # inside (the second pass), so map_dynamic runs the rounds beside the second pass
+    # inside (the second pass), so map_dynamic starts the second pass in a child where the passes
+    # part and runs the first pass's end and the relief rounds meanwhile
     import retarget_ros.dynamic_mapping as dm
 
     g1 = RobotModel.load("g1")
     motion = sway_motion(g1, duration_s=4.0, rate_hz=100.0, amplitude=2.5)
     jobs = _recording(monkeypatch, dm)
     both = map_dynamic(motion, g1, DynamicOptions(desired_zmp_inside_margin_m=None))
-    assert len(jobs) == 1 and jobs[0].forked
+    assert [(name, job.forked) for name, job in jobs] == [("second_pass", True)]
     serial = map_dynamic(motion, g1, DynamicOptions(desired_zmp_inside_margin_m=None, second_core=False))
-    assert len(jobs) == 2 and not jobs[1].forked
+    assert len(jobs) == 2 and not jobs[1][1].forked
     assert any(m.startswith("reach relief") for m in both.messages) and any("second pass" in m for m in both.messages)
     for name in ("q_joints", "pelvis_position", "com"):
         assert np.array_equal(getattr(both.motion, name), getattr(serial.motion, name)), name
@@ -114,14 +115,39 @@ def test_dynamic_mapping_is_the_same_with_the_relief_rounds_on_the_second_core(m
     assert both.zmp_in_support_fraction == serial.zmp_in_support_fraction
 
 
-def test_kinematic_mapping_is_the_same_with_the_upper_body_on_the_second_core(monkeypatch):
+def test_a_second_pass_started_early_is_dropped_when_the_first_pass_is_inside(monkeypatch):
+    import retarget_ros.dynamic_mapping as dm
+
+    g1 = RobotModel.load("g1")
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=100.0, amplitude=0.02)
+    jobs = _recording(monkeypatch, dm)
+    res = map_dynamic(motion, g1, DynamicOptions())
+    assert res.zmp_in_support_fraction >= DynamicOptions().second_pass_below
+    assert [(name, job.forked) for name, job in jobs] == [("second_pass", True)]
+    pid = jobs[0][1]._pid
+    with pytest.raises(ChildProcessError):  # killed and reaped
+        os.waitpid(pid, os.WNOHANG)
+    assert not any("second pass" in m for m in res.messages)
+    serial = map_dynamic(motion, g1, DynamicOptions(second_core=False))
+    assert np.array_equal(res.motion.q_joints, serial.motion.q_joints)
+
+
+def test_kinematic_mapping_is_the_same_with_the_upper_body_and_the_right_leg_on_the_second_core(monkeypatch):
     import retarget_ros.kinematic_mapping as km
+    import retarget_ros.lower_body as lb
 
     robot = RobotModel.load("g1")
     lm, zmp, _ = walk(rate_hz=120.0, steps=2)
     jobs = _recording(monkeypatch, km)
-    runs = [map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(second_core=flag))
-            for flag in (True, False)]
-    assert [job.forked for job in jobs] == [True, False]
+    leg_jobs = _recording(monkeypatch, lb)
+    runs = []
+    for flag in (True, False):
+        runs.append(map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz), KinematicOptions(second_core=flag)))
+        assert [(name, job.forked) for name, job in jobs] == [("_map_upper", flag)]
+        # the first leg pass (and any pelvis fix pass: "resolved") solves the right leg beside the left
+        assert leg_jobs and leg_jobs[0][0] == "first_pass"
+        assert all(job.forked == flag for _, job in leg_jobs)
+        jobs.clear()
+        leg_jobs.clear()
     assert np.array_equal(runs[0].motion.q_joints, runs[1].motion.q_joints)
     assert runs[0].report.hand_error_p95_mm == runs[1].report.hand_error_p95_mm
