@@ -943,16 +943,17 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
         raise
     trial = None
     if early and early[0].forked:
-        res = _reach_relief_rounds(motion, robot, opt, first)  # meanwhile
-        if second_pass_needed(res):
-            trial = early[0].result()
-        else:
-            early[0].cancel()
+        with early[0]:
+            res = _reach_relief_rounds(motion, robot, opt, first)  # meanwhile
+            if second_pass_needed(res):
+                trial = early[0].result()
+            else:
+                early[0].cancel()
     elif second_pass_needed(first) and _relief_step(first, motion, opt, np.zeros(motion.frame_count)) is not None:
-        rounds = beside(_reach_relief_rounds, motion, robot, opt, first, enabled=opt.second_core)
-        if rounds.forked:
-            trial = second_pass()  # meanwhile; dropped below if the relief rounds make it unneeded
-        res = rounds.result()
+        with beside(_reach_relief_rounds, motion, robot, opt, first, enabled=opt.second_core) as rounds:
+            if rounds.forked:
+                trial = second_pass()  # meanwhile; dropped below if the relief rounds make it unneeded
+            res = rounds.result()
     else:
         res = _reach_relief_rounds(motion, robot, opt, first)
     if second_pass_needed(res):

@@ -383,13 +383,13 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     timing["support"] = time.perf_counter() - t0
 
     # the arms do not depend on the legs: on the second core meanwhile, where safe (second_core.py)
-    upper_job = beside(_map_upper, upper_h, robot, rate, o, enabled=o.second_core)
-    t0 = time.perf_counter()
-    low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower, second_core=o.second_core)
-    timing["lower"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    up = upper_job.result()
-    timing["upper"] = time.perf_counter() - t0  # with the second core: the wait after ``lower``
+    with beside(_map_upper, upper_h, robot, rate, o, enabled=o.second_core) as upper_job:
+        t0 = time.perf_counter()
+        low = map_lower_body(lower_h, sup.footprints, robot, rate, o.lower, second_core=o.second_core)
+        timing["lower"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        up = upper_job.result()
+        timing["upper"] = time.perf_counter() - t0  # with the second core: the wait after ``lower``
 
     t0 = time.perf_counter()
     zmp_d = project_zmp(zxy, sup.support, sup.footprints, low.footprints, rate, o.zmp_blend_s, o.zmp_clamp)

@@ -769,9 +769,9 @@ def _both_legs(solve, second_core: bool) -> dict:
     """foot -> ``solve(foot)`` for both feet. The legs' IK do not depend on each other, so with
     ``second_core`` the right leg is solved in a forked child meanwhile, where safe
     (second_core.py; the same result)."""
-    right = beside(solve, "right", enabled=second_core)
-    left = solve("left")
-    return {"left": left, "right": right.result()}
+    with beside(solve, "right", enabled=second_core) as right:
+        left = solve("left")
+        return {"left": left, "right": right.result()}
 
 
 def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: RobotModel, rate_hz: float,

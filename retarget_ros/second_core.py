@@ -19,7 +19,8 @@ The fork is taken only where it is safe and worth it, else ``fn`` runs in the ca
 
 A child that dies without a result (killed, out of memory, an unpicklable result) is not lost
 work: ``result()`` then runs ``fn`` in the caller and says so on stderr. A child is never left
-behind: ``cancel()`` (or the caller being interrupted in ``result()``) kills and reaps it.
+behind: ``cancel()`` (or the caller being interrupted in ``result()``, or an exception leaving a
+``with beside(...) as job:`` block) kills and reaps it.
 """
 
 from __future__ import annotations
@@ -153,6 +154,15 @@ class Beside:
             os.waitpid(self._pid, 0)
             self._reaped = True
         self._finish(None)
+
+    def __enter__(self) -> "Beside":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        # the caller's own work failed: its traceback would keep this object (and a child blocked
+        # on a full pipe) alive, so the child goes now
+        if exc_type is not None and not self._done:
+            self.cancel()
 
     def __del__(self):  # a Beside dropped unasked must not leave a zombie
         if self._pid is not None and not self._reaped:

@@ -83,6 +83,20 @@ def test_a_cancelled_child_is_killed_and_reaped():
         os.close(write_fd)
 
 
+def test_an_error_in_the_callers_own_work_kills_the_child():
+    read_fd, write_fd = os.pipe()
+    try:
+        with pytest.raises(ValueError, match="the caller's part"):
+            with second_core.beside(_block_forever, read_fd) as job:
+                pid = job._pid
+                raise ValueError("the caller's part failed")
+        with pytest.raises(ChildProcessError):  # killed and reaped, not left to the garbage collector
+            os.waitpid(pid, os.WNOHANG)
+    finally:
+        os.close(read_fd)
+        os.close(write_fd)
+
+
 def _recording(monkeypatch, module) -> list:
     """The Beside objects ``module`` makes from here on, each as (the function's name, job)."""
     jobs = []
