@@ -171,7 +171,7 @@ from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
-from .second_core import beside
+from .second_core import available, beside
 from .small_solve import solve_2x2, spd_solve, transposed
 from .support_polygon import fraction_inside, pull_inside, signed_margin, signed_margins
 from .zmp_trajectory import ZmpTrajectory
@@ -924,7 +924,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
     strong = _second_pass_options(opt)
     # the second pass iterates like the first until its feedback starts: it resumes from there
     shared = _SharedStart(strong.feedback_start_m) if opt.second_pass_below is not None else None
-    early = []  # the second pass, started where the passes part
+    early = []  # the second pass, forked where the passes part (if a second core is usable)
 
     def second_pass() -> DynamicResult:
         return _map_dynamic_once(motion, robot, strong, resume=shared if shared.iteration else None)
@@ -933,7 +933,7 @@ def map_dynamic(motion: RobotMotion, robot, options: DynamicOptions | None = Non
         return (opt.second_pass_below is not None and res.status != "diverged"
                 and res.zmp_in_support_fraction < opt.second_pass_below)
 
-    if shared is not None and opt.second_core:
+    if shared is not None and opt.second_core and available():
         shared.on_part = lambda: early.append(beside(second_pass))
     try:
         first = _map_dynamic_once(motion, robot, opt, shared=shared)
