@@ -14,7 +14,7 @@ frame, every reach relief trial run to the end, one core), the batched leg kinem
 (one core), one core, and the default (all on), with the largest joint difference of each
 output to the reference's. Then the leg IK of each clip's final targets, sequential
 (every frame warm-started from the one before) against batched
-(bench_kinematic_mapping.leg_ik_side_by_side).
+(bench_kinematic_mapping.leg_ik_side_by_side). Last, what a fork of the second core costs.
 
 A/B of two checkouts: ``--against DIR [--rounds 3]`` times the stages only, alternately in
 subprocesses with this checkout's and DIR's retarget_ros (a shared, busy machine slows both
@@ -64,6 +64,33 @@ def dynamic_side_by_side(robot, motion, repeat: int, kinematic_s: float, tag: st
         report(f"pipeline_{tag}_kinematic_plus_dynamic_{name}_fps", n / (kinematic_s + dt), "frames/s",
                f"{robot.name}, {n} frames, with the kinematic stage of the timed conversion")
     print(f"{'':29s} dynamic side by side: " + "; ".join(cells))
+
+
+def fork_cost(rounds: int = 20) -> None:
+    """What the second core's fork costs this (converted, ~200 MB) process: the parent's os.fork()
+    alone, and a whole beside() round trip of an empty job (fork, child start, pipe, reap)."""
+    import os
+
+    from retarget_ros.second_core import available, beside
+
+    if not available():
+        print("second core: not available here (second_core.available)")
+        return
+    parent, trip = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        pid = os.fork()
+        if pid == 0:
+            os._exit(0)
+        parent.append(time.perf_counter() - t0)
+        os.waitpid(pid, 0)
+        t0 = time.perf_counter()
+        beside(int).result()
+        trip.append(time.perf_counter() - t0)
+    print(f"second core: a fork costs the parent {1e3 * np.median(parent):.1f} ms (median of {rounds}), "
+          f"a beside() round trip of an empty job {1e3 * np.median(trip):.1f} ms")
+    report("second_core_fork_parent_ms", 1e3 * float(np.median(parent)), "ms", "os.fork() in the converted process")
+    report("second_core_round_trip_ms", 1e3 * float(np.median(trip)), "ms", "beside(int).result()")
 
 
 def against(args) -> int:
@@ -153,6 +180,8 @@ def main() -> int:
         leg_ik_side_by_side(robot, res.kinematic.motion, res.kinematic.lower, f"pipeline_{name}_{args.robot}")
     if args.stages_json:
         print(json.dumps(stages))
+    else:
+        fork_cost()
     return 0
 
 
