@@ -229,7 +229,12 @@ class KinematicChain:
 # --------------------------------------------------------------------------------------------
 
 class RobotModel:
-    """A humanoid from its YAML config: pinocchio model (free-flyer base) + groups + geometry."""
+    """A humanoid from its YAML config: pinocchio model (free-flyer base) + groups + geometry.
+
+    Not for two threads at once: its chains (and their chain_batch.BatchChain) keep the forward
+    kinematics of their last evaluation, and ``load`` hands every caller in a process the same
+    model. Two mappings run side by side in threads changed each other's results (1e-5 rad; the
+    kinematic mapper node therefore maps one at a time); processes (second_core.py) are safe."""
 
     _cache: ClassVar[dict[str, RobotModel]] = {}
 

@@ -69,6 +69,32 @@ def ros_env(domain_id) -> dict:
     return env
 
 
+@pytest.fixture
+def in_process_node(domain_id):
+    """``in_process_node(NodeClass)``: a node made in this process, rclpy initialised on the
+    test's domain (loopback only) without signal handlers, so a test can call its callbacks
+    directly; destroyed and rclpy shut down after the test."""
+    from retarget_ros.ros_env import apply_ros_environment
+
+    apply_ros_environment(domain_id)
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    made = []
+
+    def make(node_class):
+        made.append(node_class())
+        return made[-1]
+
+    try:
+        yield make
+    finally:
+        for node in made:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     d = real_data_dir()

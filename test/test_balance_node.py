@@ -7,24 +7,13 @@ from dataclasses import replace
 import pytest
 
 from retarget_ros.dynamic_mapping import sway_motion
-from retarget_ros.ros_env import apply_ros_environment
 
 
 @pytest.fixture
-def controller_node(domain_id):
-    apply_ros_environment(domain_id)
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
+def controller_node(in_process_node):
     from retarget_ros.nodes.balance_controller import BalanceControllerNode
 
-    rclpy.init(domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    node = BalanceControllerNode()
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return in_process_node(BalanceControllerNode)
 
 
 def test_a_state_from_before_the_bridge_reset_is_not_answered(controller_node):

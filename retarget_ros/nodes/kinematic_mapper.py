@@ -54,6 +54,10 @@ class KinematicMapper(Node):
         self.buffer = MocapFrameBuffer()
         self.zmp_by_stamp: dict[int, tuple[float, float]] = {}
         self.lock = threading.Lock()
+        # One mapping at a time: the robot model's chains cache their kinematics, so a preview
+        # mapped beside the clip's mapping changed the clip's arm angles (by up to 3e-5 rad, and two
+        # replays of a bag then differed). A preview is skipped while the clip maps.
+        self.mapping_lock = threading.Lock()
         data = MutuallyExclusiveCallbackGroup()
         self.clip_sub = self.create_subscription(ClipInfo, "/mocap/clip", self._on_clip, LATCHED, callback_group=data)
         self.create_subscription(MocapFrame, "/mocap/frames", self._on_frame, STREAM, callback_group=data)
@@ -182,6 +186,8 @@ class KinematicMapper(Node):
             part.point_names, part.kind = self.buffer.point_names, self.buffer.kind
             part.frames, part.stamps = self.buffer.frames[-window:], self.buffer.stamps[-window:]
             part.cops = self.buffer.cops[-window:]
+        if not self.mapping_lock.acquire(blocking=False):
+            return  # the clip is being mapped: its result comes next
         try:
             motion = part.motion()
             landmarks = HumanLandmarks.from_motion(motion)
@@ -191,6 +197,8 @@ class KinematicMapper(Node):
         except (RetargetError, ValueError) as exc:
             self.get_logger().debug(f"preview skipped: {exc}")
             return
+        finally:
+            self.mapping_lock.release()
         js = JointState(name=list(self.robot.joint_names), position=result.motion.q_joints[-1].tolist())
         js.header.stamp = last.header.stamp
         self.preview_pub.publish(js)
@@ -210,8 +218,10 @@ class KinematicMapper(Node):
             landmarks = HumanLandmarks.from_motion(motion)
             human_zmp = self._human_zmp(buffer, zmp_by_stamp, landmarks, motion)
             t1 = time.perf_counter()
-            kin = map_kinematic(landmarks, self.robot, human_zmp,
-                                replace(self.options, rate_hz=float(self.get_parameter("rate_hz").value) or None, clip=clip))
+            with self.mapping_lock:  # waits for a preview still running
+                kin = map_kinematic(landmarks, self.robot, human_zmp,
+                                    replace(self.options, rate_hz=float(self.get_parameter("rate_hz").value) or None,
+                                            clip=clip))
         except RetargetError as exc:
             log.error(f"clip '{clip}' cannot be mapped: {exc}")
             self.metrics_pub.publish(metrics_message("kinematic_mapping", clip, {"error": str(exc)}))
