@@ -151,7 +151,7 @@ def main() -> int:
             spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"
             report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
                    "(no fall counts as the clip's length)")
-        windows = outside_windows(d.motion, robot_model(robot), d.com_desired)
+        windows = outside_windows(d.motion, robot_model(robot))
         print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; planned ZMP outside in {len(windows)} windows"
               + "".join(f"\n    {w.describe()}" for w in worst_windows(windows, 3)), flush=True)
     print()

@@ -266,7 +266,6 @@ class DynamicResult:
     pelvis_rms_to_scaled_actor_m: float  # horizontal (xy) RMS distance to motion.actor_pelvis_scaled
     timings_s: dict[str, float]
     zmp_desired: ZmpTrajectory | None = None
-    com_desired: np.ndarray | None = None  # (T, 3) pendulum CoM target of the last iteration
     com_error_max_m: float = float("nan")  # max_t |c_xy(output) - c_xy desired|
     foot_error_max_m: float = float("nan")  # max sole position error of the output vs the foot targets
     foot_rot_error_max_rad: float = float("nan")
@@ -285,6 +284,11 @@ class DynamicResult:
     pelvis_lowered_frames: int = 0  # frames whose pelvis the reach relief lowered
     pelvis_lowered_max_m: float = 0.0
     messages: list[str] = field(default_factory=list)
+
+    @property
+    def com_desired(self) -> np.ndarray | None:
+        """(T, 3) the pendulum CoM target of the last iteration (kept with the motion)."""
+        return self.motion.com_desired
 
     def summary(self) -> str:
         return (f"{self.status} after {self.iterations} iterations (pelvis change "
@@ -1413,7 +1417,8 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
     if opt.foot_targets == "fk":
         feet = {"left_foot_position": sole_pos[0], "left_foot_quat": sole_quat[0],
                 "right_foot_position": sole_pos[1], "right_foot_quat": sole_quat[1]}
-    out = replace(motion, q_joints=q_joints, pelvis_position=q[:, 0:3].copy(), com=com_out, zmp_planned=zmp_planned,
+    out = replace(motion, q_joints=q_joints, pelvis_position=q[:, 0:3].copy(), com=com_out, com_desired=com_des,
+                  zmp_planned=zmp_planned,
                   zmp_desired=ZmpTrajectory(p_des.copy(), rate, zd.method or opt.zmp_method, zd.ground_z), **feet)
     margin, margin_des = signed_margins([p_mb, p_des], sole_pos[0], sole_quat[0], sole_pos[1], sole_quat[1],
                                         motion.support, robot.foot_length, robot.foot_width)
@@ -1435,7 +1440,7 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
         motion=out, iterations=it, pelvis_change_m=changes, converged=status.startswith("converged"), status=status,
         zmp_min_margin_m=float(finite_margin.min()) if finite_margin.size else float("nan"),
         zmp_in_support_fraction=fraction_inside(margin), zmp_rms_error_m=rms,
-        pelvis_rms_to_scaled_actor_m=pel_rms, timings_s=timings, com_unreached_per_iteration=unreached, zmp_desired=zd, com_desired=com_des,
+        pelvis_rms_to_scaled_actor_m=pel_rms, timings_s=timings, com_unreached_per_iteration=unreached, zmp_desired=zd,
         com_error_max_m=(float(np.max(np.linalg.norm(com_out[:, :2] - com_des[:, :2], axis=1)))
                          if com_des is not None else float("nan")),
         foot_error_max_m=float(np.max(np.linalg.norm(ferr[:, :, :3], axis=2))),

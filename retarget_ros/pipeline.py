@@ -126,7 +126,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     dyn = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method=o.zmp_method))
     timings["dynamic_mapping"] = time.perf_counter() - t
     say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")
-    windows = outside_windows(dyn.motion, robot_model, dyn.com_desired)
+    windows = outside_windows(dyn.motion, robot_model)
     if windows:
         say(f"{clip}: planned ZMP outside the support in {len(windows)} windows; the longest:\n"
             + "\n".join(f"  {w.describe()}" for w in worst_windows(windows)))

@@ -49,12 +49,11 @@ class OutsideWindow:
         return asdict(self)
 
 
-def outside_windows(motion, robot, com_desired: np.ndarray | None = None, sole_poses=None,
-                    pad_frames: int = 2) -> list[OutsideWindow]:
+def outside_windows(motion, robot, sole_poses=None, pad_frames: int = 2) -> list[OutsideWindow]:
     """The windows of consecutive supported frames whose planned multibody ZMP (``motion.zmp_planned``)
     lies outside the support polygon, in time order, each with the causes found within
-    ``pad_frames`` of it. ``com_desired`` (T, 3): the pendulum CoM target (DynamicResult.com_desired);
-    ``sole_poses``: robot.sole_poses(motion.q_full_all()) if computed already."""
+    ``pad_frames`` of it (the CoM cause where the motion carries its pendulum target,
+    ``motion.com_desired``); ``sole_poses``: robot.sole_poses(motion.q_full_all()) if computed already."""
     if motion.zmp_planned is None:
         raise ValueError("the motion has no planned ZMP (not a dynamic-mapping output)")
     p_plan = np.asarray(motion.zmp_planned.xy, float)
@@ -83,7 +82,8 @@ def outside_windows(motion, robot, com_desired: np.ndarray | None = None, sole_p
     pos, rot = robot.sole_poses(motion.q_full_all()) if sole_poses is None else sole_poses
     depth = {f: -lowest_corner_z(pos[:, k], rot[:, k], robot.foot_length, robot.foot_width) for k, f in enumerate(FEET)}
     swing = {f: (support & FOOT_BIT[f]) == 0 for f in FEET}
-    com_miss = (np.linalg.norm(np.asarray(motion.com, float)[:, :2] - com_desired[:, :2], axis=1)
+    com_desired = motion.com_desired
+    com_miss = (np.linalg.norm(np.asarray(motion.com, float)[:, :2] - np.asarray(com_desired, float)[:, :2], axis=1)
                 if com_desired is not None and motion.com is not None else None)
     windows = []
     for a, b in runs(outside):

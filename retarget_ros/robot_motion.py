@@ -2,7 +2,7 @@
 
 Per frame at ``rate_hz``: actuated joint angles in ``joint_names`` order, the floating-base
 (pelvis) pose, both sole poses, the support code and the desired ZMP. Quaternions are (x, y, z, w),
-world frame z up. ``com`` and ``zmp_planned`` are filled by the dynamic mapping.
+world frame z up. ``com``, ``com_desired`` and ``zmp_planned`` are filled by the dynamic mapping.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ class RobotMotion(SampledAtRate):
     footprints: list[Footprint] = field(default_factory=list)
     actor_pelvis_scaled: np.ndarray | None = None  # (T, 3) Eqs. 3-5, for the Fig. 7 comparison
     com: np.ndarray | None = None  # (T, 3) after dynamic mapping
+    com_desired: np.ndarray | None = None  # (T, 3) the pendulum CoM the dynamic mapping aimed at (Eqs. 7-12)
     zmp_planned: ZmpTrajectory | None = None  # multibody ZMP of the output motion
     clip: str = ""
 
@@ -91,6 +92,7 @@ class RobotMotion(SampledAtRate):
             footprint_position=np.array([f.position for f in fp]).reshape(-1, 3), footprint_yaw=np.array([f.yaw for f in fp]),
             actor_pelvis_scaled=np.full((0, 3), np.nan) if self.actor_pelvis_scaled is None else self.actor_pelvis_scaled,
             com=np.full((0, 3), np.nan) if self.com is None else self.com,
+            com_desired=np.full((0, 3), np.nan) if self.com_desired is None else self.com_desired,
             zmp_planned=np.full((0, 2), np.nan) if self.zmp_planned is None else self.zmp_planned.xy,
         )
 
@@ -100,7 +102,7 @@ class RobotMotion(SampledAtRate):
         rate = float(d["rate_hz"])
         fps = [Footprint(str(f), int(fr[0]), int(fr[1]), p, float(y)) for f, fr, p, y in
                zip(d["footprint_foot"], d["footprint_frames"], d["footprint_position"], d["footprint_yaw"])]
-        optional = lambda k: d[k] if d[k].shape[0] else None  # noqa: E731
+        optional = lambda k: d[k] if k in d.files and d[k].shape[0] else None  # noqa: E731 (older files lack some)
         zp = optional("zmp_planned")
         return cls(
             robot=str(d["robot"]), rate_hz=rate, joint_names=[str(j) for j in d["joint_names"]], q_joints=d["q_joints"],
@@ -109,5 +111,5 @@ class RobotMotion(SampledAtRate):
             right_foot_position=d["right_foot_position"], right_foot_quat=d["right_foot_quat"],
             support=d["support"], zmp_desired=ZmpTrajectory(d["zmp_desired"], rate, str(d["zmp_desired_method"])),
             footprints=fps, actor_pelvis_scaled=optional("actor_pelvis_scaled"), com=optional("com"),
-            zmp_planned=None if zp is None else ZmpTrajectory(zp, rate, "multibody"), clip=str(d["clip"]),
+            com_desired=optional("com_desired"), zmp_planned=None if zp is None else ZmpTrajectory(zp, rate, "multibody"), clip=str(d["clip"]),
         )

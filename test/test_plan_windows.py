@@ -23,7 +23,7 @@ def planned(bags_dir):
 def test_windows_cover_exactly_the_frames_outside(planned):
     dyn = planned.dynamic
     robot = RobotModel.load("g1")
-    windows = outside_windows(dyn.motion, robot, dyn.com_desired)
+    windows = outside_windows(dyn.motion, robot)
     margin = motion_margin(dyn.motion, robot, dyn.motion.zmp_planned.xy)
     outside = int(np.sum(np.isfinite(margin) & (margin < 0)))
     assert windows, "the demo clip's plan has a few frames outside (99.4 % inside, measured)"
@@ -42,7 +42,7 @@ def test_causes_name_a_joint_spike_and_a_joint_at_its_limit(planned):
     dyn = planned.dynamic
     robot = RobotModel.load("g1")
     motion = dyn.motion
-    w = worst_windows(outside_windows(motion, robot, dyn.com_desired), 1)[0]
+    w = worst_windows(outside_windows(motion, robot), 1)[0]
     t = int(round(w.start_s * motion.rate_hz))
     names = list(motion.joint_names)
     q = np.array(motion.q_joints, float)
@@ -60,3 +60,37 @@ def test_causes_name_a_joint_spike_and_a_joint_at_its_limit(planned):
 def test_a_plan_without_planned_zmp_is_refused(planned):
     with pytest.raises(ValueError, match="no planned ZMP"):
         outside_windows(planned.kinematic.motion, RobotModel.load("g1"))
+
+
+def test_the_pendulum_target_travels_with_the_motion_and_names_the_com_cause(planned, tmp_path):
+    """The graph's report reads the stable motion from /stable_motion: it carries the pendulum
+    CoM target (msg and npz alike), so the report names the CoM cause as convert does."""
+    from retarget_ros.robot_motion import RobotMotion
+    from retarget_ros.ros.messages import robot_motion_from_msg, robot_motion_msg
+
+    robot = RobotModel.load("g1")
+    motion = planned.dynamic.motion
+    assert motion.com_desired is not None and motion.com_desired.shape == motion.com.shape
+    w = worst_windows(outside_windows(motion, robot), 1)[0]
+    t = int(round(w.start_s * motion.rate_hz))
+    target = np.array(motion.com_desired, float)
+    target[t, 0] += 0.04  # the legs 40 mm short of the pendulum CoM there
+    missed = replace(motion, com_desired=target)
+    motion.save_npz(tmp_path / "m.npz")
+    missed.save_npz(tmp_path / "missed.npz")
+    for read in (robot_motion_from_msg(robot_motion_msg(missed)), RobotMotion.load_npz(tmp_path / "missed.npz")):
+        assert np.allclose(read.com_desired, target)
+        causes = [x for x in outside_windows(read, robot) if x.start_s == w.start_s][0].causes
+        assert any(c.startswith("CoM ") and "pendulum target" in c for c in causes), causes
+    assert np.array_equal(RobotMotion.load_npz(tmp_path / "m.npz").com_desired, motion.com_desired)
+
+
+def test_a_motion_stored_before_the_pendulum_target_still_loads(planned, tmp_path):
+    from retarget_ros.robot_motion import RobotMotion
+
+    path = tmp_path / "old.npz"
+    planned.dynamic.motion.save_npz(path)
+    with np.load(path) as d:
+        old = {k: d[k] for k in d.files if k != "com_desired"}
+    np.savez(path, **old)
+    assert RobotMotion.load_npz(path).com_desired is None

@@ -22,4 +22,7 @@ string zmp_method
 geometry_msgs/Point[] actor_pelvis_scaled
 # Filled by the dynamic mapping; empty before it.
 geometry_msgs/Point[] com
+# The pendulum CoM the dynamic mapping aimed at (Eqs. 7-12): where com differs from it, the legs
+# could not carry the pelvis there. Empty before the dynamic mapping.
+geometry_msgs/Point[] com_desired
 geometry_msgs/Point[] zmp_planned

@@ -190,6 +190,8 @@ def robot_motion_msg(motion: RobotMotion, stamp_s: float = 0.0) -> RobotMotionMs
         msg.actor_pelvis_scaled = points(motion.actor_pelvis_scaled)
     if motion.com is not None:
         msg.com = points(motion.com)
+    if motion.com_desired is not None:
+        msg.com_desired = points(motion.com_desired)
     if motion.zmp_planned is not None:
         msg.zmp_planned = points(motion.zmp_planned.points3())
     return msg
@@ -225,5 +227,6 @@ def robot_motion_from_msg(msg: RobotMotionMsg) -> RobotMotion:
         left_foot_position=lf_p, left_foot_quat=lf_q, right_foot_position=rf_p, right_foot_quat=rf_q, support=support,
         zmp_desired=ZmpTrajectory(zmp[:, :2], rate, msg.zmp_method, float(zmp[0, 2]) if n else 0.0), footprints=fps,
         actor_pelvis_scaled=optional(msg.actor_pelvis_scaled), com=optional(msg.com),
+        com_desired=optional(getattr(msg, "com_desired", ())),  # absent in run bags recorded before it
         zmp_planned=None if planned is None else ZmpTrajectory(planned[:, :2], rate, "multibody"), clip=msg.clip_id,
     )
