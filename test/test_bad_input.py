@@ -142,6 +142,8 @@ def test_service_rejects_bad_requests_and_keeps_serving(sway_msg, domain_id):
 
         cases = {
             "mismatched arrays": (lambda r: r.motion.pelvis.pop(), "pelvis has"),
+            "mismatched optional array": (lambda r: setattr(r.motion, "com_desired", list(r.motion.zmp_desired)[:3]),
+                                          "com_desired has 3 frames"),
             "NaN joint": (lambda r: r.motion.joints.points[7].positions.__setitem__(0, math.nan), "frame 7"),
             "unknown joint": (lambda r: r.motion.joints.joint_names.__setitem__(0, "tail_joint"), "tail_joint"),
             "too few frames": (lambda r: _keep_frames(r.motion, 3), "too few frames"),
@@ -154,7 +156,7 @@ def test_service_rejects_bad_requests_and_keeps_serving(sway_msg, domain_id):
             assert expected in resp.message, f"{name}: {resp.message}"
         resp = ask(lambda r: None)
         assert resp.status in (MapDynamic.Response.STATUS_OK, MapDynamic.Response.STATUS_NOT_CONVERGED), resp.message
-        assert len(resp.motion.com) == sway_msg.frame_count
+        assert len(resp.motion.com) == len(resp.motion.com_desired) == sway_msg.frame_count
         assert all(graph.alive().values())
     finally:
         probe.close()
@@ -162,7 +164,8 @@ def test_service_rejects_bad_requests_and_keeps_serving(sway_msg, domain_id):
 
 
 def _keep_frames(msg, n):
-    for field in ("pelvis", "left_foot", "right_foot", "zmp_desired", "actor_pelvis_scaled"):
+    for field in ("pelvis", "left_foot", "right_foot", "zmp_desired", "actor_pelvis_scaled", "com", "com_desired",
+                  "zmp_planned"):
         setattr(msg, field, list(getattr(msg, field))[:n])
     msg.joints.points = msg.joints.points[:n]
     msg.support = bytes(msg.support)[:n]

@@ -220,13 +220,16 @@ def robot_motion_from_msg(msg: RobotMotionMsg) -> RobotMotion:
             raise ValueError(f"{field} has {count} frames but joints has {n}")
     fps = [Footprint("left" if f.foot == FootprintMsg.LEFT else "right", f.start_frame, f.end_frame,
                      (f.position.x, f.position.y, f.position.z), f.yaw) for f in msg.footprints]
-    optional = lambda arr: points_array(arr) if len(arr) else None  # noqa: E731
-    planned = optional(msg.zmp_planned)
+    optional_fields = {}
+    for field in ("actor_pelvis_scaled", "com", "com_desired", "zmp_planned"):
+        values = getattr(msg, field, ())  # com_desired: absent in run bags recorded before it
+        if len(values) not in (0, n):
+            raise ValueError(f"{field} has {len(values)} frames but joints has {n} (empty or one per frame)")
+        optional_fields[field] = points_array(values) if len(values) else None
+    planned = optional_fields.pop("zmp_planned")
     return RobotMotion(
         robot=msg.robot, rate_hz=rate, joint_names=names, q_joints=q, pelvis_position=pelvis_p, pelvis_quat=pelvis_q,
         left_foot_position=lf_p, left_foot_quat=lf_q, right_foot_position=rf_p, right_foot_quat=rf_q, support=support,
         zmp_desired=ZmpTrajectory(zmp[:, :2], rate, msg.zmp_method, float(zmp[0, 2]) if n else 0.0), footprints=fps,
-        actor_pelvis_scaled=optional(msg.actor_pelvis_scaled), com=optional(msg.com),
-        com_desired=optional(getattr(msg, "com_desired", ())),  # absent in run bags recorded before it
-        zmp_planned=None if planned is None else ZmpTrajectory(planned[:, :2], rate, "multibody"), clip=msg.clip_id,
+        **optional_fields, zmp_planned=None if planned is None else ZmpTrajectory(planned[:, :2], rate, "multibody"), clip=msg.clip_id,
     )
