@@ -50,3 +50,15 @@ def test_a_preview_does_not_map_beside_the_clip(mapper_node, bags_dir, monkeypat
     node._map_clip(node.buffer.info, node.buffer, {})
     assert calls[1:] == [(calls[1][0], True)] and calls[1][0] != "preview"
     assert not node.mapping_lock.locked()
+
+
+def test_the_preview_thread_ends_with_the_node(in_process_node):  # the fixture: rclpy initialised
+    import threading
+
+    from retarget_ros.nodes.kinematic_mapper import KinematicMapper
+
+    before = threading.active_count()
+    node = KinematicMapper()  # made here, not by the fixture (which would destroy it again)
+    assert node._preview_thread.is_alive() and threading.active_count() == before + 1
+    node.destroy_node()
+    assert not node._preview_thread.is_alive() and threading.active_count() == before

@@ -22,6 +22,16 @@ pytestmark = pytest.mark.skipif(not second_core.available(), reason="no second c
 PARENT = os.getpid()
 
 
+@pytest.fixture(autouse=True)
+def _no_stray_threads():
+    """beside() forks only from a one-thread process: a thread an earlier test left running (a
+    node's worker not ended by destroy_node) would turn every fork here off."""
+    import threading
+
+    others = [t.name for t in threading.enumerate() if t is not threading.main_thread()]
+    assert not others, f"threads left by an earlier test: {others}"
+
+
 def _pid_and_square(x):
     return os.getpid(), x * x
 

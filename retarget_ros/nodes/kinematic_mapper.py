@@ -74,7 +74,9 @@ class KinematicMapper(Node):
         self._last_zmp_time = 0.0
         self._preview_request = None
         self._preview_wake = threading.Event()
-        threading.Thread(target=self._preview_worker, daemon=True).start()
+        self._stopping = False
+        self._preview_thread = threading.Thread(target=self._preview_worker, daemon=True, name="preview")
+        self._preview_thread.start()
         # Steady clock: the replay's /clock stops at the clip's end, this must not.
         self.create_timer(0.2, self._check_end, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"mapping onto '{self.robot.name}' ({len(self.robot.joint_names)} joints)")
@@ -170,9 +172,19 @@ class KinematicMapper(Node):
         while True:
             self._preview_wake.wait()
             self._preview_wake.clear()
+            if self._stopping:
+                return
             msg, self._preview_request = self._preview_request, None
             if msg is not None:
                 self._preview(msg)
+
+    def destroy_node(self) -> None:
+        """The preview thread ends with the node (a node made in a process that goes on, such as a
+        test's, must not leave it waiting forever)."""
+        self._stopping = True
+        self._preview_wake.set()
+        self._preview_thread.join()
+        super().destroy_node()
 
     def _preview(self, last: MocapFrame) -> None:
         with self.lock:
