@@ -69,6 +69,21 @@ def ros_env(domain_id) -> dict:
     return env
 
 
+@pytest.fixture(autouse=True)
+def _no_thread_left_behind():
+    """A test ends its threads: one left running (a node's worker not ended by destroy_node)
+    turned the second core off for every later test in the process (second_core.available)."""
+    import threading
+
+    before = set(threading.enumerate())
+    yield
+    left = [t for t in threading.enumerate() if t not in before]
+    for t in left:
+        t.join(timeout=5.0)  # a thread that is ending: wait for it, not a fixed sleep
+    still = [t.name for t in left if t.is_alive()]
+    assert not still, f"threads left running by the test: {still}"
+
+
 @pytest.fixture
 def in_process_node(domain_id):
     """``in_process_node(NodeClass)``: a node made in this process, rclpy initialised on the
