@@ -31,28 +31,27 @@ from _bench import report, use_package_from  # noqa: E402
 
 def planned_inside(robots: list[str], clips: list[str], rates: list[float], progress=print) -> dict:
     """{(robot, clip): {rate: planned ZMP inside (%)}} for every robot, clip and rate."""
-    from bench_real_clips import clip_sources
+    from bench_real_clips import clip_runs
     from retarget_ros.pipeline import PipelineOptions, convert_clip
 
-    sources = clip_sources()
     out: dict = {}
-    for robot in robots:
-        for clip in clips:
-            if clip not in sources:
-                progress(f"{clip}: no data (../shared/data not found), skipped")
-                continue
-            for rate in rates:
-                t0 = time.perf_counter()
-                res = convert_clip(sources[clip], robot, PipelineOptions(rate_hz=rate, compare_nakaoka=False, perform=False))
-                inside = 100.0 * res.dynamic.zmp_in_support_fraction
-                out.setdefault((robot, clip), {})[rate] = inside
-                progress(f"  {robot} {clip} {rate:g} Hz: {inside:.1f} % ({time.perf_counter() - t0:.0f} s)")
+    for robot, clip, source in clip_runs(",".join(robots), ",".join(clips)):
+        for rate in rates:
+            t0 = time.perf_counter()
+            res = convert_clip(source, robot, PipelineOptions(rate_hz=rate, compare_nakaoka=False, perform=False))
+            inside = 100.0 * res.dynamic.zmp_in_support_fraction
+            out.setdefault((robot, clip), {})[rate] = inside
+            progress(f"  {robot} {clip} {rate:g} Hz: {inside:.1f} % ({time.perf_counter() - t0:.0f} s)")
     return out
 
 
+def mean_and_min(values: dict) -> tuple[float, float]:
+    vals = list(values.values())
+    return sum(vals) / len(vals), min(vals)
+
+
 def row_cells(values: dict, rates: list[float]) -> list[str]:
-    vals = [values[r] for r in rates]
-    return [f"{v:.1f}" for v in vals] + [f"{sum(vals) / len(vals):.1f}", f"{min(vals):.1f}"]
+    return [f"{values[r]:.1f}" for r in rates] + [f"{v:.1f}" for v in mean_and_min(values)]
 
 
 def print_table(table: dict, rates: list[float], tag: str = "") -> None:
@@ -61,10 +60,10 @@ def print_table(table: dict, rates: list[float], tag: str = "") -> None:
     print("|---|---|" + "---|" * (len(rates) + 2))
     for (robot, clip), values in table.items():
         print(f"| {robot} | {clip} | " + " | ".join(row_cells(values, rates)) + " |")
-        vals = list(values.values())
+        mean, low = mean_and_min(values)
         note = f"{robot}, {clip}, planned multibody ZMP inside at {', '.join(f'{r:g}' for r in rates)} Hz{tag}"
-        report(f"plan_rates_{clip}_{robot}_mean_inside", sum(vals) / len(vals), "%", note)
-        report(f"plan_rates_{clip}_{robot}_min_inside", min(vals), "%", note)
+        report(f"plan_rates_{clip}_{robot}_mean_inside", mean, "%", note)
+        report(f"plan_rates_{clip}_{robot}_min_inside", low, "%", note)
 
 
 def against(args, robots, clips, rates) -> int:
@@ -97,8 +96,7 @@ def against(args, robots, clips, rates) -> int:
         other = tables["against"].get(key)
         if other is None:
             continue
-        mean = sum(values.values()) / len(values)
-        mean_other = sum(other.values()) / len(other)
+        mean, mean_other = mean_and_min(values)[0], mean_and_min(other)[0]
         print(f"{key[0]} {key[1]}: mean {mean:.1f} % against {mean_other:.1f} % ({mean - mean_other:+.1f})")
         report(f"plan_rates_{key[1]}_{key[0]}_mean_inside_vs_against", mean - mean_other, "%",
                f"{key[0]}, {key[1]}: this checkout's mean minus {args.against}'s")
