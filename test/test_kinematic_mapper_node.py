@@ -24,7 +24,11 @@ def test_a_preview_does_not_map_beside_the_clip(mapper_node, bags_dir, monkeypat
     from retarget_ros.ros.messages import clip_info_msg, mocap_frame_msgs
     from retarget_msgs.msg import ClipInfo
 
+    from rclpy.parameter import Parameter
+
     node = mapper_node
+    # The node's own preview thread would map the fed frames beside this test's direct calls.
+    node.set_parameters([Parameter("preview_rate_hz", value=0.0)])
     calls = []  # (who, whether the mapping lock was held)
 
     def recording_map_kinematic(landmarks, robot, zmp, options):
