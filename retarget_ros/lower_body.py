@@ -1372,7 +1372,8 @@ def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, r
     (G1: walk 91.0 -> 71.3 %, modern 91.7 -> 87.0 %, salsa 55.0 -> 51.9 %; Talos: modern 94.2 ->
     91.8 %, salsa 67.5 -> 59.3 %; the lifted swing's accelerations), while MuJoCo falls move
     within -0.2..+0.3 s (Talos walk 0.72 -> 0.91 s, G1 modern 5.73 -> 5.96 s, Talos modern
-    6.12 -> 5.93 s). Returns (angles, frames lifted)."""
+    6.12 -> 5.93 s). Measured again with the active-set leg IK, the mean planned inside over
+    90-120 Hz of G1 FunctionalWalk drops 96.6 -> 81.2 %. Returns (angles, frames lifted)."""
     from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
     from .support_phases import runs
@@ -1447,7 +1448,14 @@ def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutof
     the whole trajectory, offset so that they meet the unchanged stance angles at lift-off and
     touch-down (the offsets fade out into the swing over ``ramp_s``, zero slope at the contact).
     Stance frames are returned unchanged; the result is clipped to [lo, hi]. ``where`` (T,) bool:
-    apply the smoothing only around these frames (blended in over ``ramp_s``), elsewhere keep ``q``."""
+    apply the smoothing only around these frames (blended in over ``ramp_s``), elsewhere keep ``q``.
+
+    The offsets match the stance angles, not their velocities. Measured and dropped: offsets that
+    also match the stance's joint velocity (a linear term under the same fade), so a landing foot
+    moves with the stance leg (mean planned inside over 90-120 Hz, G1 walk / modern / salsa,
+    against 96.6 / 91.2 / 69.2 %): at both contacts 64.4 / 92.0 / 67.5 % (the walk's lift-off
+    knee extension carried into the swing), at touch-down only 96.3 / 89.5 / 68.9 %; the salsa
+    still falls (2.00 s), its swing soles as far under the floor."""
     from .support_phases import runs
 
     q = np.asarray(q, float)
