@@ -936,7 +936,9 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             # next one (smoothstep, zero end velocity); the actor's deviation from ITS straight
             # path between its own swing ends is added, faded in and out at both ends, so the
             # robot foot leaves and lands with zero velocity (the actor's is not zero where the
-            # contact hysteresis releases it)
+            # contact hysteresis releases it). A min-jerk base path (zero end acceleration too) was
+            # measured and dropped: mean planned inside over 90-120 Hz G1 walk 96.6 -> 93.2 %,
+            # modern 91.2 -> 92.1 %, salsa 69.2 -> 69.4 %; the salsa still falls at 1.98 s
             n = len(frames)
             tau = (np.arange(n) + 1.0) / (n + 1.0)
             s = smoothstep(tau)
