@@ -274,17 +274,6 @@ def solve_pose_one(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q
         JtJ = Jt.dot(J) + damp
         g = Jt.dot(we)
         accepted = False
-        # active set: a joint at a limit that the descent direction g (minus the cost gradient)
-        # pushes outward is held and the step solved for the others. Clipping its share of the
-        # step instead left the others a share that is not theirs: out of reach (ankle at its
-        # limit) the solver crept along the limit until out of iterations (30 Hz modern dance,
-        # G1: 3418 -> 1155 LM iterations of the leg IK). The gradient's sign, not the free step's,
-        # says which limits bind (the free step's held a straight knee that the gradient frees)
-        held = ((q <= lo) & (g < 0.0)) | ((q >= hi) & (g > 0.0))
-        if held.any():
-            free = ~held
-            JtJ = JtJ * (free[:, None] & free[None, :]) + np.diag(held.astype(float))
-            g = g * free
         for _ in range(TRIALS):
             dq = dgesv(JtJ + lam * eye, g)[2]
             step = max(map(abs, dq.tolist()))  # np.abs(dq).max(), minus two numpy calls
@@ -345,21 +334,12 @@ def solve_pose(bc: BatchChain, key: str, p_t: np.ndarray, R_t: np.ndarray, q0: n
         Jt = transposed(Jw)
         JtJ = Jt @ Jw
         g = np.einsum("tki,tk->ti", Jw, w[a] * e[a])
-        JtJ = JtJ + damping * eye
-        # the active set of solve_pose_one: a joint at a limit the descent direction pushes outward is held
-        qa = q[a]
-        held = ((qa <= lo) & (g < 0.0)) | ((qa >= hi) & (g > 0.0))
-        rows = np.flatnonzero(held.any(axis=1))
-        if len(rows):
-            free = ~held[rows]
-            JtJ[rows] = JtJ[rows] * (free[:, :, None] & free[:, None, :]) + held[rows][:, :, None] * eye
-            g[rows] = g[rows] * free
         improved = np.zeros(len(a))
         accepted = np.zeros(len(a), bool)
         pending = np.arange(len(a))  # positions in a still looking for a step that lowers the cost
         for _ in range(TRIALS):
             f = a[pending]
-            dq = np.linalg.solve(JtJ[pending] + lam[f][:, None, None] * eye, g[pending][:, :, None])[:, :, 0]
+            dq = np.linalg.solve(JtJ[pending] + (lam[f] + damping)[:, None, None] * eye, g[pending][:, :, None])[:, :, 0]
             step = row_max_abs(dq)
             dq *= np.minimum(1.0, MAX_STEP / np.maximum(step, 1e-300))[:, None]
             q_new = np.clip(q[f] + dq, lo, hi)

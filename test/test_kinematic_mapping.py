@@ -154,7 +154,7 @@ def test_unreachable_swing_sole_gives_up_orientation_before_height():
     ch.fk(g1.q_joints_initial()[ch.idx])
     p0, _ = ch.pose("sole")
     pel, Rp = np.zeros((1, 3)), np.eye(3)[None]
-    fR = (rot_z(1.0) @ pin.exp3(np.array([-0.6, -0.4, 0.0])))[None]
+    fR = (rot_z(1.0) @ pin.exp3(np.array([-1.0, 0.0, 0.0])))[None]
     swing = np.zeros(1, bool)
     w = LowerBodyOptions().swing_rot_weight
     assert w is not None and w < 0.3
@@ -195,7 +195,7 @@ def test_sinking_swing_frames_are_re_solved_together_and_kept_only_if_higher():
     p0, _ = ch.pose("sole")
     T = 2 * SMALL_BATCH
     p_t = np.tile(p0, (T, 1))
-    R_t = np.stack([rot_z(a) @ pin.exp3(np.array([-0.6, -0.4, 0.0])) for a in np.linspace(0.6, 1.0, T)])
+    R_t = np.stack([rot_z(a) @ pin.exp3(np.array([-1.0, 0.0, 0.0])) for a in np.linspace(0.8, 1.2, T)])
     lo, hi = ch.q_lower, ch.q_upper
 
     def sink_of(q):
@@ -745,9 +745,7 @@ def test_swing_low_pass_sinks_the_walk_swing_and_the_cartesian_lift_raises_it(re
     print(f"lifted: {lifted.report.summary()}\nsunk: {sunk.report.summary()}")
     assert sunk.report.swing_below_floor_frames > 50
     assert lifted.lower.swing_lifted_frames > 0
-    # most, not all: the last swing is out of reach (the lift leaves the IK's nearest pose alone),
-    # and a few frames keep 5-10 mm where the lift is blended back to stay within velocity limits
-    assert lifted.report.swing_below_floor_frames < 0.3 * sunk.report.swing_below_floor_frames
+    assert lifted.report.swing_below_floor_frames < 0.25 * sunk.report.swing_below_floor_frames
     assert lifted.report.velocity_limit_violations <= sunk.report.velocity_limit_violations
 
 
