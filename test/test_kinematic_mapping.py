@@ -701,6 +701,26 @@ def test_wide_salsa_stance_tilts_the_foot_instead_of_sliding(real_landmarks):
     assert planted.report.position_limit_violations == 0
 
 
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_the_whole_salsa_keeps_every_stance_sole_on_its_footprint(real_landmarks, robot_name):
+    """Issue 5's stance bound on the hardest clip, whole, at the pipeline's 100 Hz: every stance
+    sole within 5 mm of its footprint and of the floor, no joint past a limit. The deep squat at
+    6.8-7.3 s has both Talos legs at the edge of their reach: a leg IK change (the active set of
+    branch active-set) left the right sole 26 mm off there while every trimmed clip still passed."""
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    if "salsa" not in real_landmarks:
+        pytest.skip("salsa missing")
+    lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / CLIPS["salsa"][0]))
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
+    res = map_kinematic(lm, RobotModel.load(robot_name), zmp, KinematicOptions(clip="salsa", rate_hz=100.0))
+    rep = res.report
+    print(rep.summary())
+    assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
+    assert rep.position_limit_violations == 0 and rep.velocity_limit_violations == 0
+
+
 def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real_landmarks):
     """The salsa's 6-frame stance at 6.90 s (100 Hz; the glide rule makes it) is out of the Talos
     right leg's reach: with short_stance_move_s its footprint moves to where the leg puts the sole
