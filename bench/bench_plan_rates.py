@@ -14,6 +14,13 @@ more or less) is judged better by the mean over the rates than by the 100 Hz row
 ``--against DIR`` runs the same for another checkout (in a subprocess, with that checkout's
 retarget_ros) and prints both tables' rows side by side with the differences of the means.
 ``--quick``: the G1 only, 90 and 110 Hz.
+
+``--options JSON`` maps this checkout's runs with option overrides, e.g.
+``'{"lower": {"smooth_swing_hz": 4.0}, "dynamic": {"feedback_gain": 0.7}}'`` (keys ``lower``,
+``support``: LowerBodyOptions, SupportOptions fields; ``dynamic``: DynamicOptions fields); with
+``--against .`` that is an option variant against the defaults of the same checkout.
+``--windows`` prints, after each run, the windows where the planned ZMP leaves the support and
+the causes found there (plan_windows.outside_windows).
 """
 
 from __future__ import annotations
@@ -29,19 +36,47 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import report, use_package_from  # noqa: E402
 
 
-def planned_inside(robots: list[str], clips: list[str], rates: list[float], progress=print) -> dict:
-    """{(robot, clip): {rate: planned ZMP inside (%)}} for every robot, clip and rate."""
+def mapping_options(overrides: dict | None) -> dict:
+    """PipelineOptions keyword arguments (kinematic, dynamic) from ``--options``' overrides."""
+    from retarget_ros.dynamic_mapping import DynamicOptions
+    from retarget_ros.kinematic_mapping import KinematicOptions
+    from retarget_ros.lower_body import LowerBodyOptions
+    from retarget_ros.support_phases import SupportOptions
+
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - {"lower", "support", "dynamic"}
+    if unknown:
+        raise SystemExit(f"--options: unknown key(s) {sorted(unknown)} (known: lower, support, dynamic)")
+    built = {}
+    for key, cls in (("lower", LowerBodyOptions), ("support", SupportOptions), ("dynamic", DynamicOptions)):
+        try:
+            built[key] = cls(**overrides.get(key, {}))
+        except TypeError as exc:  # an unknown field: name it
+            raise SystemExit(f"--options {key}: {exc}") from None
+    return {"kinematic": KinematicOptions(lower=built["lower"], support=built["support"]), "dynamic": built["dynamic"]}
+
+
+def planned_inside(robots: list[str], clips: list[str], rates: list[float], progress=print,
+                   overrides: dict | None = None, windows: bool = False) -> dict:
+    """{(robot, clip): {rate: planned ZMP inside (%)}} for every robot, clip and rate (``overrides``:
+    --options; ``windows``: the windows outside the support printed after each run)."""
     from bench_real_clips import clip_runs
     from retarget_ros.pipeline import PipelineOptions, convert_clip
+    from retarget_ros.plan_windows import outside_windows
+    from retarget_ros.robot_model import RobotModel
 
+    options = mapping_options(overrides)
     out: dict = {}
     for robot, clip, source in clip_runs(",".join(robots), ",".join(clips)):
         for rate in rates:
             t0 = time.perf_counter()
-            res = convert_clip(source, robot, PipelineOptions(rate_hz=rate, compare_nakaoka=False, perform=False))
+            res = convert_clip(source, robot, PipelineOptions(rate_hz=rate, compare_nakaoka=False, perform=False, **options))
             inside = 100.0 * res.dynamic.zmp_in_support_fraction
             out.setdefault((robot, clip), {})[rate] = inside
             progress(f"  {robot} {clip} {rate:g} Hz: {inside:.1f} % ({time.perf_counter() - t0:.0f} s)")
+            if windows:
+                for w in outside_windows(res.dynamic.motion, RobotModel.load(robot)):
+                    progress(f"      {w.describe()}")
     return out
 
 
@@ -74,6 +109,8 @@ def against(args, robots, clips, rates) -> int:
         cmd = [sys.executable, __file__, "--robots", ",".join(robots), "--clips", ",".join(clips),
                "--rates", ",".join(f"{r:g}" for r in rates), "--table-json"]
         cmd += ["--package-from", checkout] if checkout else []
+        cmd += ["--options", args.options] if args.options and name == "this" else []  # the variant: this side only
+        cmd += ["--windows"] if args.windows else []
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         last = ""
         for line in proc.stdout:  # the child's progress lines as they come
@@ -110,6 +147,8 @@ def main() -> int:
     ap.add_argument("--rates", default="90,100,110,120", help="robot motion rates (Hz), comma-separated")
     ap.add_argument("--quick", action="store_true", help="the G1 only, at 90 and 110 Hz")
     ap.add_argument("--against", help="another checkout: both tables side by side (module doc)")
+    ap.add_argument("--options", help="JSON option overrides for this checkout's runs (module doc)")
+    ap.add_argument("--windows", action="store_true", help="print the plan windows outside the support per run")
     ap.add_argument("--table-json", action="store_true", help=argparse.SUPPRESS)  # --against's runs
     ap.add_argument("--package-from", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -117,10 +156,17 @@ def main() -> int:
     rates = [float(r) for r in args.rates.split(",")]
     if args.quick:
         robots, rates = ["g1"], [90.0, 110.0]
+    try:
+        overrides = json.loads(args.options) if args.options else None
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"--options is not JSON: {exc}") from None
+    if overrides is not None and not isinstance(overrides, dict):
+        raise SystemExit("--options must be a JSON object, e.g. '{\"lower\": {\"smooth_swing_hz\": 4.0}}'")
     if args.against:
         return against(args, robots, clips, rates)
     use_package_from(args.package_from)
-    table = planned_inside(robots, clips, rates, progress=lambda s: print(s, flush=True))
+    table = planned_inside(robots, clips, rates, progress=lambda s: print(s, flush=True), overrides=overrides,
+                           windows=args.windows)
     if args.table_json:
         print(json.dumps({f"{r}/{c}": {f"{k:g}": v for k, v in vals.items()} for (r, c), vals in table.items()}))
         return 0
