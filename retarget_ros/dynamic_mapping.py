@@ -26,7 +26,7 @@ limbs, leg mass) from the result. On the real clips (G1, first 3 s of the salsa)
 inside the support went 60 % -> 89 %; the G1 sole is only 5 cm wide, so the ~2-7 cm pendulum
 error alone puts the ZMP outside in single support. Measured and dropped (bench_plan_rates, mean
 planned inside over 90-120 Hz, G1 walk / modern / salsa against 96.6 / 91.2 / 69.2 %; measured
-with the leg IK of branch active-set, whose own plan those are): feedback at
+with the active-set leg IK of commit 1d35b4f, whose plan those are): feedback at
 every iteration once started, not only where the resolution has settled (it would save a third
 of the 30 Hz clip's iterations): 93.9 / 90.0 / 66.1 %; ``feedback_gain`` 1.5: 89.5 / 88.7 /
 59.1 %, 2.0: 84.3 / 82.9 / 55.3 %, 0.85: 96.4 / 89.8 / 71.3 %, 0.7: 96.5 / 90.1 / 71.1 %.

@@ -937,9 +937,9 @@ def map_lower_body(human: HumanLowerBody, human_fps: list[Footprint], robot: Rob
             # path between its own swing ends is added, faded in and out at both ends, so the
             # robot foot leaves and lands with zero velocity (the actor's is not zero where the
             # contact hysteresis releases it). A min-jerk base path (zero end acceleration too) was
-            # measured and dropped (with the leg IK of branch active-set): mean planned inside over
-            # 90-120 Hz G1 walk 96.6 -> 93.2 %, modern 91.2 -> 92.1 %, salsa 69.2 -> 69.4 %; the
-            # salsa still falls at 1.98 s
+            # measured and dropped (with the active-set leg IK of commit 1d35b4f): mean planned
+            # inside over 90-120 Hz G1 walk 96.6 -> 93.2 %, modern 91.2 -> 92.1 %, salsa
+            # 69.2 -> 69.4 %; the salsa still falls at 1.98 s
             n = len(frames)
             tau = (np.arange(n) + 1.0) / (n + 1.0)
             s = smoothstep(tau)
@@ -1375,8 +1375,9 @@ def _lift_sunk_swing_soles(robot: RobotModel, foot: str, q_smooth: np.ndarray, r
     (G1: walk 91.0 -> 71.3 %, modern 91.7 -> 87.0 %, salsa 55.0 -> 51.9 %; Talos: modern 94.2 ->
     91.8 %, salsa 67.5 -> 59.3 %; the lifted swing's accelerations), while MuJoCo falls move
     within -0.2..+0.3 s (Talos walk 0.72 -> 0.91 s, G1 modern 5.73 -> 5.96 s, Talos modern
-    6.12 -> 5.93 s). Measured again (with the leg IK of branch active-set), the mean planned
-    inside over 90-120 Hz of G1 FunctionalWalk drops 96.6 -> 81.2 %. Returns (angles, frames lifted)."""
+    6.12 -> 5.93 s). Measured again (with the active-set leg IK of commit 1d35b4f), the mean
+    planned inside over 90-120 Hz of G1 FunctionalWalk drops 96.6 -> 81.2 %. Returns (angles,
+    frames lifted)."""
     from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
     from .support_phases import runs
@@ -1456,7 +1457,7 @@ def smooth_swing_joints(q: np.ndarray, stance: np.ndarray, rate_hz: float, cutof
     The offsets match the stance angles, not their velocities. Measured and dropped: offsets that
     also match the stance's joint velocity (a linear term under the same fade), so a landing foot
     moves with the stance leg (mean planned inside over 90-120 Hz, G1 walk / modern / salsa,
-    against 96.6 / 91.2 / 69.2 %, with the leg IK of branch active-set): at both contacts
+    against 96.6 / 91.2 / 69.2 %, with the active-set leg IK of commit 1d35b4f): at both contacts
     64.4 / 92.0 / 67.5 % (the walk's lift-off knee extension carried into the swing), at
     touch-down only 96.3 / 89.5 / 68.9 %; the salsa still falls (2.00 s), its swing soles as far
     under the floor."""

@@ -111,5 +111,6 @@ class RobotMotion(SampledAtRate):
             right_foot_position=d["right_foot_position"], right_foot_quat=d["right_foot_quat"],
             support=d["support"], zmp_desired=ZmpTrajectory(d["zmp_desired"], rate, str(d["zmp_desired_method"])),
             footprints=fps, actor_pelvis_scaled=optional("actor_pelvis_scaled"), com=optional("com"),
-            com_desired=optional("com_desired"), zmp_planned=None if zp is None else ZmpTrajectory(zp, rate, "multibody"), clip=str(d["clip"]),
+            com_desired=optional("com_desired"), zmp_planned=None if zp is None else ZmpTrajectory(zp, rate, "multibody"),
+            clip=str(d["clip"]),
         )

@@ -706,7 +706,8 @@ def test_the_whole_salsa_keeps_every_stance_sole_on_its_footprint(real_landmarks
     """Issue 5's stance bound on the hardest clip, whole, at the pipeline's 100 Hz: every stance
     sole within 5 mm of its footprint and of the floor, no joint past a limit. The deep squat at
     6.8-7.3 s has both Talos legs at the edge of their reach: a leg IK change (the active set of
-    branch active-set) left the right sole 26 mm off there while every trimmed clip still passed."""
+    commit 1d35b4f, reverted) left the right sole 26 mm off there while every trimmed clip still
+    passed."""
     from retarget_ros.human_skeleton import HumanLandmarks
     from retarget_ros.importers import load_motion
 
