@@ -6,7 +6,8 @@
         [--preset walk] [--control-rates 200,250,333] [--consistent-measurements on|off]
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
-(the dynamic mapping's output, issue 6) and its median error to the desired ZMP, the pelvis RMS distance to the
+(the dynamic mapping's output, issue 6; in brackets over the frames where the actor stands on its
+feet alone, where it differs: support_phases.actor_off_feet) and its median error to the desired ZMP, the pelvis RMS distance to the
 scaled actor for the proposed ZMP (Eq. 6) and Nakaoka's baseline (Fig. 7), and the MuJoCo
 performance with the controllers on and off (fall time, measured ZMP inside, measured-vs-desired
 ZMP RMS; issue 7). Clips: ``default`` is the demo clip (first 5 s of the CMU modern dance), the
@@ -131,10 +132,13 @@ def main() -> int:
         on = perform(res.dynamic.motion, robot, gains=gains, control_rate_hz=rates[0], sim_params=sim_params)
         off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=rates[0], sim_params=sim_params)
         d, n = res.dynamic, res.nakaoka
-        rows.append((clip, robot, d.zmp_in_support_fraction, d.zmp_median_error_m, d.pelvis_rms_to_scaled_actor_m,
-                     n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
+        on_feet = res.metrics["planned_zmp_in_support_fraction_actor_on_feet"]
+        rows.append((clip, robot, d.zmp_in_support_fraction, on_feet, d.zmp_median_error_m,
+                     d.pelvis_rms_to_scaled_actor_m, n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
         note = f"{robot}, {clip}"
         report(f"clip_{clip}_{robot}_planned_zmp_inside", 100 * d.zmp_in_support_fraction, "%", note)
+        report(f"clip_{clip}_{robot}_planned_zmp_inside_actor_on_feet", 100 * on_feet, "%",
+               note + ", the frames where the actor stands on its feet alone (plan_windows.actor_on_feet)")
         report(f"clip_{clip}_{robot}_pelvis_rms_proposed", 1e3 * d.pelvis_rms_to_scaled_actor_m, "mm", note)
         report(f"clip_{clip}_{robot}_pelvis_rms_nakaoka", 1e3 * n.pelvis_rms_to_scaled_actor_m, "mm", note)
         for tag, p in (("on", on), ("off", off)):
@@ -151,18 +155,19 @@ def main() -> int:
             spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"
             report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
                    "(no fall counts as the clip's length)")
-        windows = outside_windows(d.motion, robot_model(robot))
+        windows = outside_windows(d.motion, robot_model(robot), actor_off_feet=res.kinematic.report.actor_off_feet_windows)
         print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; planned ZMP outside in {len(windows)} windows"
               + "".join(f"\n    {w.describe()}" for w in worst_windows(windows, 3)), flush=True)
     print()
     extra = f" | fall time at {args.control_rates} Hz, controllers on" if spread else ""
-    print("| clip | robot | planned ZMP inside | planned median error | pelvis RMS proposed / Nakaoka "
-          f"| performed, controllers on | controllers off{extra} |")
+    print("| clip | robot | planned ZMP inside (where the actor is on its feet) | planned median error "
+          f"| pelvis RMS proposed / Nakaoka | performed, controllers on | controllers off{extra} |")
     print("|---|---|---|---|---|---|---|" + ("---|" if spread else ""))
-    for clip, robot, inside, med, pel, pel_n, on, off in rows:
+    for clip, robot, inside, on_feet, med, pel, pel_n, on, off in rows:
         cell = f" | {spread[(clip, robot)]}" if spread else ""
-        print(f"| {clip} | {robot} | {100 * inside:.1f} % | {1e3 * med:.1f} mm | {1e3 * pel:.0f} / {1e3 * pel_n:.0f} mm "
-              f"| {on} | {off}{cell} |")
+        feet = "" if abs(on_feet - inside) < 5e-4 else f" ({100 * on_feet:.1f} %)"
+        print(f"| {clip} | {robot} | {100 * inside:.1f} %{feet} | {1e3 * med:.1f} mm "
+              f"| {1e3 * pel:.0f} / {1e3 * pel_n:.0f} mm | {on} | {off}{cell} |")
     return 0
 
 

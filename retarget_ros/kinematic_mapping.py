@@ -54,6 +54,8 @@ import numpy as np
 from .errors import InputError
 from .filters import lowpass
 from .footprint import FEET, LEFT, RIGHT
+from .human_model import model_com
+from .human_skeleton import HumanLandmarks
 from .lower_body import (
     HumanLowerBody,
     LowerBodyOptions,
@@ -65,7 +67,7 @@ from .pivots import PivotOptions, YawTransform, find_pivots
 from .robot_model import RobotModel
 from .robot_motion import RobotMotion
 from .second_core import beside
-from .support_phases import SupportOptions, SupportResult, detect_support
+from .support_phases import SupportOptions, SupportResult, actor_off_feet, detect_support
 from .support_polygon import lowest_corner_z, matrix_to_quat
 from .upper_body_ik import (
     HumanUpperBody,
@@ -138,6 +140,8 @@ class KinematicReport:
     footprints: int = 0
     double_support_fraction: float = 0.0
     bridged_flight_frames: int = 0
+    actor_off_feet_frames: int = 0  # frames where the actor is not standing on its feet alone (support_phases.actor_off_feet)
+    actor_off_feet_windows: list = field(default_factory=list)  # [start s, end s, the CoM's largest distance outside the stance feet m]
     notes: list = field(default_factory=list)
     timing_s: dict = field(default_factory=dict)
 
@@ -316,13 +320,15 @@ def _resample_pos(x: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.nda
 
 
 def resample_actor(lower: HumanLowerBody, upper: HumanUpperBody, zmp: np.ndarray, rate: float, new_rate: float):
+    """The actor arrays and ``zmp`` (T, k) per-frame values (the ZMP xy, also with the CoM xy)
+    resampled from ``rate`` to ``new_rate``."""
     T = len(lower.pelvis_pos)
     t_old = np.arange(T) / rate
     t_new = np.arange(0.0, t_old[-1] + 1e-9, 1.0 / new_rate)
     # element-wise linear interpolation of the rotations, re-orthonormalised: equal to slerp to
     # second order for the small frame-to-frame rotations of mocap (vectorised, fast)
     lo, up = _map_actor_columns(lower, upper, lambda block: _resample_pos(block, t_old, t_new))
-    z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(2)])
+    z = np.column_stack([np.interp(t_new, t_old, zmp[:, j]) for j in range(zmp.shape[1])])
     return lo, up, z
 
 
@@ -340,6 +346,18 @@ def _map_upper(upper_h, robot: RobotModel, rate: float, o: KinematicOptions) -> 
             ch_lo, ch_hi = robot.q_lower[up.joint_ids[g]], robot.q_upper[up.joint_ids[g]]
             up.q[g] = np.clip(_lowpass(up.q[g], rate, o.upper_filter_hz), ch_lo, ch_hi)
     return up
+
+
+def _actor_com_xy(landmarks, T: int) -> tuple[np.ndarray, str | None]:
+    """(T, 2) the actor's CoM from the simplified human model (its defaults suffice for
+    actor_off_feet), or NaN and why where the landmarks cannot make that model (a partial set, or
+    a HumanLandmarks-like object of positions and rotations only)."""
+    if not isinstance(landmarks, HumanLandmarks):
+        return np.full((T, 2), np.nan), f"{type(landmarks).__name__} landmarks, not a HumanLandmarks set"
+    try:
+        return model_com(landmarks)[:, :2], None
+    except InputError as exc:
+        return np.full((T, 2), np.nan), str(exc)
 
 
 def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.ndarray,
@@ -361,9 +379,11 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
         zxy = np.column_stack([np.interp(t_m, t_z, zxy[:, j], left=np.nan, right=np.nan) for j in range(2)])
     if len(zxy) != T:
         raise InputError(f"human ZMP has {len(zxy)} frames, the motion has {T}", source)
+    com_xy, no_com = _actor_com_xy(landmarks, T)
     if o.rate_hz and abs(o.rate_hz - rate) > 1e-6:
         lower_raw, _, _ = resample_actor(lower_raw, upper_h, zxy, rate, o.rate_hz)
-        lower_h, upper_h, zxy = resample_actor(lower_h, upper_h, zxy, rate, o.rate_hz)
+        lower_h, upper_h, zc = resample_actor(lower_h, upper_h, np.column_stack([zxy, com_xy]), rate, o.rate_hz)
+        zxy, com_xy = zc[:, :2], zc[:, 2:]
         rate = float(o.rate_hz)
         T = len(lower_h.pelvis_pos)
     timing["extract"] = time.perf_counter() - t0
@@ -378,8 +398,10 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
             lower_raw, _ = turn_actor(lower_raw, upper_h, pivots)
             lower_h, upper_h = turn_actor(lower_h, upper_h, pivots)
             zxy = pivots.points(zxy)
+            com_xy = pivots.points(com_xy)
             sup = detect_support(lower_raw.sole_pos, lower_raw.foot_R, rate, o.support, source,
                                  lower_raw.contact_points)
+    off_feet, off_feet_windows = actor_off_feet(com_xy, sup.contact, lower_raw.sole_pos, rate, lower_raw.contact_points)
     timing["support"] = time.perf_counter() - t0
 
     # the arms do not depend on the legs: on the second core meanwhile, where safe (second_core.py)
@@ -457,6 +479,17 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     rep.double_support_fraction = float(np.mean(sup.support == 3))
     rep.bridged_flight_frames = sup.bridged_frames
     rep.notes = list(sup.notes)
+    rep.actor_off_feet_windows = [[a / rate, b / rate, float(np.nanmax(off_feet[a:b + 1]))] for a, b in off_feet_windows]
+    rep.actor_off_feet_frames = sum(b - a + 1 for a, b in off_feet_windows)
+    if no_com is not None:
+        rep.notes.append(f"whether the actor stands on its feet alone was not checked: its CoM is unknown ({no_com})")
+    if off_feet_windows:
+        rep.notes.append(f"the actor is not standing on its feet alone in {len(off_feet_windows)} window"
+                         f"{'s' if len(off_feet_windows) > 1 else ''} "
+                         f"({rep.actor_off_feet_frames / rate:.2f} s: "
+                         + ", ".join(f"{a:.2f}-{b:.2f} s, CoM up to {1e3 * d:.0f} mm outside its stance feet"
+                                     for a, b, d in rep.actor_off_feet_windows)
+                         + "); floor work, a sliding foot or a mocap error: a robot on its feet cannot follow it there")
     if pivots is not None and not pivots.identity:
         rep.pivot_frames = int(pivots.pivot_frames.sum())
         rep.pivot_turn_removed_rad = pivots.removed_rad
@@ -528,7 +561,6 @@ def _main(argv=None) -> int:
     import json
 
     from .errors import RetargetError
-    from .human_skeleton import HumanLandmarks
     from .importers import load_motion
 
     ap = argparse.ArgumentParser(prog="python -m retarget_ros.kinematic_mapping")

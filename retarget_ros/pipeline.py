@@ -126,7 +126,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
     dyn = map_dynamic(kin.motion, robot_model, replace(dyn_opt, zmp_method=o.zmp_method))
     timings["dynamic_mapping"] = time.perf_counter() - t
     say(f"{clip}: dynamic mapping ({o.zmp_method}): {dyn.summary()}")
-    windows = outside_windows(dyn.motion, robot_model)
+    windows = outside_windows(dyn.motion, robot_model, actor_off_feet=kin.report.actor_off_feet_windows)
     if windows:
         say(f"{clip}: planned ZMP outside the support in {len(windows)} windows; the longest:\n"
             + "\n".join(f"  {w.describe()}" for w in worst_windows(windows)))
@@ -148,7 +148,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
         timings["performance"] = time.perf_counter() - t
         say(f"{clip}: performance in MuJoCo: {perf.summary()}")
 
-    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings, windows)
+    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings, windows, robot_model)
     return ClipResult(clip, robot_model.name, metrics, motion, landmarks, human_zmp, kin, dyn, nak, perf)
 
 
@@ -168,10 +168,11 @@ def performance_figures(perf) -> dict:
 
 def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinematic: dict, dynamic: dict,
                      nakaoka: dict | None, performance: dict | None, timings: dict,
-                     outside_windows: list | None = None) -> dict:
+                     outside_windows: list | None = None, inside_actor_on_feet: float | None = None) -> dict:
     """The metrics.json of a clip: the one definition, for ``convert`` and for the graph's report.
     ``kinematic`` is KinematicReport.as_dict(); the others as dynamic_figures / performance_figures;
-    ``outside_windows``: plan_windows.OutsideWindow list of the stable motion."""
+    ``outside_windows``: plan_windows.OutsideWindow list of the stable motion;
+    ``inside_actor_on_feet``: plan_windows.inside_where_actor_on_feet of the stable motion."""
     perf = performance or {}
     num = lambda v: None if v is None else float(v)  # noqa: E731
     return {
@@ -187,6 +188,8 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
         "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),
         "planned_zmp_outside_windows": None if outside_windows is None else [w.as_dict() for w in outside_windows],
+        "planned_zmp_in_support_fraction_actor_on_feet": num(inside_actor_on_feet),
+        "actor_off_feet_windows": kinematic.get("actor_off_feet_windows"),
         "zmp_rms_error_m": num(perf.get("zmp_rms_error_m")),
         "measured_zmp_min_margin_m": num(perf.get("measured_zmp_min_margin_m")),
         "joint_tracking_rms_rad": num(perf.get("joint_tracking_rms_rad")),
@@ -205,11 +208,16 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
     }
 
 
-def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict, outside_windows: list | None = None) -> dict:
+def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict, outside_windows: list | None = None,
+                 robot_model=None) -> dict:
+    from .plan_windows import inside_where_actor_on_feet
+
     m = dyn.motion
+    on_feet = (None if robot_model is None or m.zmp_planned is None
+               else inside_where_actor_on_feet(m, robot_model, kin.report.actor_off_feet_windows))
     return assemble_metrics(clip, robot, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
                             None if nak is None else dynamic_figures(nak),
-                            None if perf is None else performance_figures(perf), timings, outside_windows)
+                            None if perf is None else performance_figures(perf), timings, outside_windows, on_feet)
 
 
 def write_clip_outputs(result: ClipResult, out_dir: str | Path) -> Path:

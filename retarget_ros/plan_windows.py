@@ -10,7 +10,10 @@ each has a cause a user can act on (measured on the CMU dances and FunctionalWal
 * a leg joint at its position limit, so the legs cannot carry the pelvis where the CoM must go;
 * a swing sole below the floor (the leg cannot reach the sole's pose; the simulated robot then
   lands early and rolls onto it);
-* the CoM away from its pendulum target (the legs cannot reach it).
+* the CoM away from its pendulum target (the legs cannot reach it);
+* the actor not standing on its feet alone (support_phases.actor_off_feet, the kinematic report's
+  ``actor_off_feet_windows``): the CMU salsa's floor move at 5.92-7.86 s, the actor's CoM up to
+  0.55 m outside its stance feet. No robot on its feet can follow the actor there.
 
 A window without any of these is the pendulum model's error the ZMP feedback did not remove."""
 
@@ -22,7 +25,7 @@ import numpy as np
 
 from .footprint import FEET, FOOT_BIT
 from .support_phases import runs
-from .support_polygon import lowest_corner_z, motion_margin
+from .support_polygon import fraction_inside, lowest_corner_z, motion_margin
 
 ACCEL_SPIKE_RAD_S2 = 200.0  # the CMU modern dance's smooth parts (G1, 100 Hz): mostly below 80 rad/s^2
 AT_LIMIT_RAD = 0.01
@@ -49,11 +52,29 @@ class OutsideWindow:
         return asdict(self)
 
 
-def outside_windows(motion, robot, sole_poses=None, pad_frames: int = 2) -> list[OutsideWindow]:
+def actor_on_feet(frame_count: int, rate_hz: float, actor_off_feet: list | None) -> np.ndarray:
+    """(T,) bool: the frames outside the kinematic report's ``actor_off_feet_windows`` ([start s,
+    end s, distance m] each; None or empty: every frame)."""
+    on = np.ones(frame_count, bool)
+    for start, end, _ in actor_off_feet or ():
+        on[int(round(start * rate_hz)):int(round(end * rate_hz)) + 1] = False
+    return on
+
+
+def inside_where_actor_on_feet(motion, robot, actor_off_feet: list | None) -> float:
+    """The planned multibody ZMP's share inside the support over the frames where the actor stands
+    on its feet (actor_on_feet): what the plan achieves where the actor can be followed."""
+    margin = motion_margin(motion, robot, np.asarray(motion.zmp_planned.xy, float))
+    return fraction_inside(margin[actor_on_feet(motion.frame_count, motion.rate_hz, actor_off_feet)])
+
+
+def outside_windows(motion, robot, sole_poses=None, pad_frames: int = 2,
+                    actor_off_feet: list | None = None) -> list[OutsideWindow]:
     """The windows of consecutive supported frames whose planned multibody ZMP (``motion.zmp_planned``)
     lies outside the support polygon, in time order, each with the causes found within
     ``pad_frames`` of it (the CoM cause where the motion carries its pendulum target,
-    ``motion.com_desired``); ``sole_poses``: robot.sole_poses(motion.q_full_all()) if computed already."""
+    ``motion.com_desired``; the actor cause with the kinematic report's ``actor_off_feet``
+    windows); ``sole_poses``: robot.sole_poses(motion.q_full_all()) if computed already."""
     if motion.zmp_planned is None:
         raise ValueError("the motion has no planned ZMP (not a dynamic-mapping output)")
     p_plan = np.asarray(motion.zmp_planned.xy, float)
@@ -106,6 +127,11 @@ def outside_windows(motion, robot, sole_poses=None, pad_frames: int = 2) -> list
                 causes.append(f"{f} swing sole {1e3 * sunk.max():.0f} mm below the floor")
         if com_miss is not None and com_miss[lo_f:hi_f].max() > COM_UNREACHED_M:
             causes.append(f"CoM {1e3 * com_miss[lo_f:hi_f].max():.0f} mm from its pendulum target")
+        t_a, t_b = lo_f / rate, (hi_f - 1) / rate
+        for start, end, distance in actor_off_feet or ():
+            if start <= t_b and end >= t_a:
+                causes.append(f"the actor is not on its feet alone ({start:.2f}-{end:.2f} s, its CoM up to "
+                              f"{1e3 * distance:.0f} mm outside its stance feet)")
         windows.append(OutsideWindow(float(a / rate), float(b / rate), int(b - a + 1), float(margin[a:b + 1].min()),
                                      float(np.nanmax(error[a:b + 1])), causes))
     return windows
@@ -117,4 +143,4 @@ def worst_windows(windows: list[OutsideWindow], count: int = 5) -> list[OutsideW
     return sorted(chosen, key=lambda w: w.start_s)
 
 
-__all__ = ["OutsideWindow", "outside_windows", "worst_windows"]
+__all__ = ["OutsideWindow", "actor_on_feet", "inside_where_actor_on_feet", "outside_windows", "worst_windows"]

@@ -90,6 +90,7 @@ from scipy.ndimage import maximum_filter1d
 from .errors import InputError
 from .filters import lowpass
 from .footprint import FEET, Footprint, support_from_contacts
+from .support_polygon import points_hull_margin
 
 
 @dataclass
@@ -388,3 +389,46 @@ def footprint_index(footprints: list[Footprint], foot: str, T: int) -> np.ndarra
         if fp.foot == foot:
             idx[fp.start_frame:fp.end_frame + 1] = i
     return idx
+
+
+# The actor standing on more than its feet: floor work, a knee or a sliding foot as support, or a
+# mocap error. Its CoM then stays off its stance feet for longer than any step's fall: walking
+# leaves the stance foot by up to 0.29 m, for at most 0.11 s before each heel strike
+# (FunctionalWalk); the CMU modern dance by 0.23 m for 0.13 s; the CMU salsa's floor move by
+# 0.55 m for 1.9 s (5.92-7.86 s), its other excursions beyond 0.15 m last at most 0.15 s.
+ACTOR_OFF_FEET_M = 0.15  # the CoM this far outside the hull of the stance feet's heel and toe points ...
+ACTOR_OFF_FEET_S = 0.2  # ... for at least this long
+
+
+def actor_off_feet(com_xy: np.ndarray, contact: dict[str, np.ndarray], sole_pos: dict[str, np.ndarray],
+                   rate_hz: float, contact_points: dict[str, list[np.ndarray]] | None = None,
+                   off_m: float = ACTOR_OFF_FEET_M, min_s: float = ACTOR_OFF_FEET_S):
+    """Where the actor is not standing on its feet alone: its CoM ``com_xy`` (T, 2) more than
+    ``off_m`` outside the convex hull of its stance feet (``contact``: foot -> (T,) bool from
+    detect_support) for at least ``min_s``. The hull is of each stance foot's heel and toe points
+    (``contact_points`` foot -> [heel (T,3), toe (T,3)]) or its sole centre (``sole_pos``).
+
+    A robot standing on its feet cannot follow the actor there: the plan's CoM has to leave the
+    actor's, and its ZMP the desired one (plan_windows names these windows as a cause).
+    Returns ``(distance (T,), windows)``: the CoM's distance outside the hull (0 inside; NaN in
+    flight and where the CoM is unknown), and the windows as inclusive frame pairs (NaN frames
+    inside a window do not split it)."""
+    com_xy = np.asarray(com_xy, float)
+    T = len(com_xy)
+    points = {f: ([np.asarray(p, float)[:, :2] for p in contact_points[f]] if contact_points and contact_points.get(f)
+                  else [np.asarray(sole_pos[f], float)[:, :2]]) for f in FEET}
+    down = {f: np.asarray(contact[f], bool) for f in FEET}
+    # a foot in swing repeats the other foot's points, which leaves the hull as it is
+    V = np.concatenate([np.stack([np.where(down[f][:, None], p, q) for p, q in zip(points[f], points[other])], axis=1)
+                        for f, other in (("left", "right"), ("right", "left"))], axis=1)
+    margin = points_hull_margin(np.where(np.isfinite(com_xy), com_xy, 0.0), V, ~(down["left"] | down["right"]))
+    distance = np.maximum(-margin, 0.0)
+    distance[~np.all(np.isfinite(com_xy), axis=1) | ~np.all(np.isfinite(V), axis=(1, 2))] = np.nan
+    n_min = max(1, int(round(min_s * rate_hz)))
+    off = np.nan_to_num(distance) > off_m
+    windows = []
+    for a, b in runs(off | np.isnan(distance)):  # a gap in the CoM or a bridged flight does not split a window
+        inside = np.flatnonzero(off[a:b + 1])
+        if len(inside) >= n_min:
+            windows.append((a + int(inside[0]), a + int(inside[-1])))
+    return distance, windows

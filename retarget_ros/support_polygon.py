@@ -213,6 +213,16 @@ def hull_margin(p: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> np.
     return np.min(np.einsum("...ij,...ij->...i", normals, p[..., None, :] - vertices), axis=-1)
 
 
+def points_hull_margin(points_xy: np.ndarray, vertices: np.ndarray, flight: np.ndarray | None = None) -> np.ndarray:
+    """(T,) signed distance of each frame's point (T, 2) to the convex hull of that frame's points
+    ``vertices`` (T, K, 2), any K >= 1 (a segment or a single point has no inside: minus the
+    distance to it); NaN where ``flight``. The feet's margins (signed_margin) with other points:
+    the actor's heel and toe landmarks (support_phases.actor_off_feet)."""
+    V = np.asarray(vertices, float)
+    no_support = np.zeros(len(V), bool) if flight is None else np.asarray(flight, bool)
+    return _margins([points_xy], V, no_support)[0]
+
+
 def fraction_inside(margin: np.ndarray, min_margin_m: float = 0.0) -> float:
     """Share of the supported (non-NaN) frames whose margin is >= ``min_margin_m``."""
     m = np.asarray(margin, float)
@@ -269,6 +279,7 @@ __all__ = [
     "convex_hull",
     "fraction_inside",
     "motion_margin",
+    "points_hull_margin",
     "pull_inside",
     "quat_to_matrix",
     "signed_margin",

@@ -720,6 +720,25 @@ def test_the_whole_salsa_keeps_every_stance_sole_on_its_footprint(real_landmarks
     print(rep.summary())
     assert rep.stance_slide_max_m < 0.005 and rep.stance_height_max_m < 0.005
     assert rep.position_limit_violations == 0 and rep.velocity_limit_violations == 0
+    # the floor move at 5.9-7.9 s: the actor's CoM half a metre off its only stance foot
+    (start, end, distance), = rep.actor_off_feet_windows
+    assert 5.8 < start < 6.0 and 7.7 < end < 8.0 and distance > 0.4
+    assert rep.actor_off_feet_frames == pytest.approx((end - start) * 100.0 + 1, abs=1)
+    assert any("not standing on its feet alone" in n for n in rep.notes)
+
+
+@pytest.mark.parametrize("clip", ["modern_dance", "functional_walk"])
+def test_a_dance_and_a_walk_on_their_feet_have_no_actor_off_feet_window(real_landmarks, clip):
+    """Walking leaves the stance foot's hull by up to 0.29 m before each heel strike, for at most
+    0.11 s, and the modern dance by 0.23 m for 0.13 s (measured): no window of
+    support_phases.actor_off_feet, whose 0.2 s minimum is for that."""
+    from retarget_ros.human_skeleton import HumanLandmarks
+    from retarget_ros.importers import load_motion
+
+    lm = HumanLandmarks.from_motion(load_motion(real_data_dir() / CLIPS[clip][0]))
+    zmp = ZmpTrajectory(lm.positions["pelvis"][:, :2].copy(), lm.rate_hz, "test-proxy")
+    rep = map_kinematic(lm, RobotModel.load("g1"), zmp, KinematicOptions(clip=clip, rate_hz=100.0)).report
+    assert rep.actor_off_feet_windows == [] and rep.actor_off_feet_frames == 0
 
 
 def test_short_stance_the_legs_cannot_meet_is_moved_where_they_put_the_sole(real_landmarks):

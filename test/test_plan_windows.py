@@ -94,3 +94,23 @@ def test_a_motion_stored_before_the_pendulum_target_still_loads(planned, tmp_pat
         old = {k: d[k] for k in d.files if k != "com_desired"}
     np.savez(path, **old)
     assert RobotMotion.load_npz(path).com_desired is None
+
+
+def test_an_actor_off_its_feet_is_named_and_left_out_of_the_on_feet_figure(planned):
+    from retarget_ros.plan_windows import actor_on_feet, inside_where_actor_on_feet
+
+    robot = RobotModel.load("g1")
+    motion = planned.dynamic.motion
+    assert planned.kinematic.report.actor_off_feet_windows == []  # the demo clip's actor stands on its feet
+    assert planned.metrics["planned_zmp_in_support_fraction_actor_on_feet"] == pytest.approx(
+        planned.dynamic.zmp_in_support_fraction)
+    w = worst_windows(outside_windows(motion, robot), 1)[0]
+    off = [[w.start_s - 0.1, w.end_s + 0.1, 0.4]]  # as the kinematic report gives it
+    causes = [x for x in outside_windows(motion, robot, actor_off_feet=off) if x.start_s == w.start_s][0].causes
+    assert any(c.startswith("the actor is not on its feet alone") and "400 mm" in c for c in causes), causes
+    on = actor_on_feet(motion.frame_count, motion.rate_hz, off)
+    assert np.count_nonzero(~on) == int(round(off[0][1] * motion.rate_hz)) - int(round(off[0][0] * motion.rate_hz)) + 1
+    margin = motion_margin(motion, robot, motion.zmp_planned.xy)
+    assert inside_where_actor_on_feet(motion, robot, off) == pytest.approx(fraction_inside(margin[on]))
+    assert inside_where_actor_on_feet(motion, robot, off) > planned.dynamic.zmp_in_support_fraction
+    assert inside_where_actor_on_feet(motion, robot, None) == pytest.approx(planned.dynamic.zmp_in_support_fraction)

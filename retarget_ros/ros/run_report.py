@@ -91,14 +91,17 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
             say(f"image strip skipped: {exc}")
 
     from ..pipeline import assemble_metrics
-    from ..plan_windows import outside_windows
+    from ..plan_windows import inside_where_actor_on_feet, outside_windows
 
-    windows = outside_windows(stable, robot) if stable.zmp_planned is not None else None
+    kin_report = stage_metrics.get("kinematic_mapping", {})
+    off_feet = kin_report.get("actor_off_feet_windows")
+    planned = stable.zmp_planned is not None
+    windows = outside_windows(stable, robot, actor_off_feet=off_feet) if planned else None
     metrics = assemble_metrics(info.clip_id, robot_name, stable.frame_count, stable.rate_hz,
-                               stage_metrics.get("kinematic_mapping", {}), stage_metrics.get("dynamic_mapping", {}),
+                               kin_report, stage_metrics.get("dynamic_mapping", {}),
                                nakaoka_info, stage_metrics.get("performance"),
-                               _stage_timings(stamps, stage_metrics.get("kinematic_mapping", {}),
-                                              stage_metrics.get("dynamic_mapping", {})), windows)
+                               _stage_timings(stamps, kin_report, stage_metrics.get("dynamic_mapping", {})), windows,
+                               inside_where_actor_on_feet(stable, robot, off_feet) if planned else None)
     metrics["figures"] = [p.name for p in made]
     metrics["output_bag"] = "run_bag"
     return metrics
