@@ -41,7 +41,9 @@ violations (finite differences vs ``v_max``; the legs are velocity-bounded only 
 slowed, unreachable leg-IK frames (either leg off its target by > 1 mm / 0.01 rad, swing
 feet included), frames where the pelvis was lowered or moved for reach, spline clips, foot-yaw
 clamps, gliding-support frames, stance-foot slide and height above the floor (from whole-body FK),
-and the hand (wrist) position error vs the scaled actor target.
+and the hand (wrist) position error vs the scaled actor target; and the windows where the actor
+itself is not standing on its feet alone (support_phases.actor_off_feet, in ``support``): no plan
+on the robot's feet can follow those.
 """
 
 from __future__ import annotations

@@ -73,6 +73,9 @@ feet 0.36 m apart instead of 0.24 m.
 A 0 s window (the low-passed speed alone) gives the stances within a frame at 120/60/30 Hz but
 G1 walk 71.2 %, modern 78.0 %.
 
+Where the actor stands on more than its feet (:func:`actor_off_feet`): its CoM stays well outside
+its stance feet for longer than a step's fall (the CMU salsa's floor move). Reported, not changed.
+
 Footprints: one :class:`~retarget_ros.footprint.Footprint` per stance, position = mean sole centre
 during the stance (z = the floor height of that foot), yaw = heading of the mean foot rotation.
 No slip: the stance foot is fixed at its footprint (callers use ``stance_foot_trajectory``).
