@@ -137,6 +137,8 @@ def main() -> int:
                      d.pelvis_rms_to_scaled_actor_m, n.pelvis_rms_to_scaled_actor_m, performed(on), performed(off)))
         note = f"{robot}, {clip}"
         report(f"clip_{clip}_{robot}_planned_zmp_inside", 100 * d.zmp_in_support_fraction, "%", note)
+        report(f"clip_{clip}_{robot}_planned_velocity_violations", d.velocity_limit_violations, "joint steps",
+               note + ", over their velocity limits in the stable motion")
         report(f"clip_{clip}_{robot}_planned_zmp_inside_actor_on_feet", 100 * on_feet, "%",
                note + ", the frames where the actor stands on its feet alone (plan_windows.actor_on_feet)")
         report(f"clip_{clip}_{robot}_pelvis_rms_proposed", 1e3 * d.pelvis_rms_to_scaled_actor_m, "mm", note)
@@ -156,7 +158,9 @@ def main() -> int:
             report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
                    "(no fall counts as the clip's length)")
         windows = outside_windows(d.motion, robot_model(robot), actor_off_feet=res.kinematic.report.actor_off_feet_windows)
-        print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; planned ZMP outside in {len(windows)} windows"
+        print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; plan over a joint velocity limit "
+              f"{d.velocity_limit_violations} times (max {d.max_velocity_ratio:.1f} x v_max); planned ZMP outside in "
+              f"{len(windows)} windows"
               + "".join(f"\n    {w.describe()}" for w in worst_windows(windows, 3)), flush=True)
     print()
     extra = f" | fall time at {args.control_rates} Hz, controllers on" if spread else ""

@@ -62,6 +62,17 @@ breaks the arm-swing case), ``smooth_swing_hz`` (low-pass of the swing legs' ang
 kinematic mapping already does it), ``smooth_accel_above`` (treat pelvis-acceleration outliers
 like unreached frames; the leg re-fit adds spikes).
 
+Joint velocity limits: the output is not held to them (the kinematic mapping's motion is); the
+re-solved legs can step faster, and ``velocity_limit_violations`` counts it (the summary, and
+metrics.json's ``planned_joint_velocity_violations``). On the real clips at 100 Hz: G1 modern
+dance 1 (a swing knee flipping 0.30 -> -0.09 rad at 6.91 s, 2.0 x v_max), salsa 17; Talos modern
+18, salsa 336 (up to 15 x v_max: stance legs at support changes, where the second pass's strong
+feedback moves the pelvis by up to 0.27 m in one frame); the others 0. Measured and dropped: the
+swing legs low-passed at 2 Hz (lower_body.smooth_swing_joints) around their steps over the limit,
+in up to 4 rounds: G1 modern 1 -> 0, Talos salsa 336 -> 226 (the rest in stance), and the mean
+planned inside over 90-120 Hz (bench_plan_rates --against) G1 modern / salsa / walk -0.2 / -0.5 /
+-0.5, Talos modern -0.8, salsa -3.9 points.
+
 Feet: by default (``foot_targets='fk'``) the soles the input's joint angles actually give are
 kept, so a kinematic leg-IK miss is not "repaired" by dragging the legs; 'motion' tracks the
 motion's sole arrays instead.
@@ -174,6 +185,7 @@ from .com_solver import GRAVITY, pendulum_zmp, second_difference, solve_com
 from .errors import InputError
 from .footprint import FLIGHT, LEFT, RIGHT
 from .multibody_zmp import _diff_pad, centroidal_dynamics, finite_difference_velocities, moving_ends_of, zmp_from_wrench
+from .robot_model import VELOCITY_TOL
 from .robot_motion import MOVING_END_SPEED, RobotMotion, moving_ends
 from .rowwise import row_max_abs, row_norm, row_sq_sum
 from .second_core import available, beside
@@ -286,6 +298,8 @@ class DynamicResult:
     input_zmp_rms_error_m: float = float("nan")  # multibody ZMP of the INPUT motion vs desired (before the mapping)
     zmp_undefined_frames: int = 0  # supported frames whose output f_z < 5 % m g (ZMP undefined, excluded from RMS)
     pendulum_zmp_rms_error_m: float = float("nan")  # Eq. 7 ZMP of the output CoM vs desired (model consistency)
+    velocity_limit_violations: int = 0  # joint values of the output stepping faster than their velocity limits (frame x joint)
+    max_velocity_ratio: float = 0.0  # the output's largest joint speed / v_max
     pelvis_lowered_frames: int = 0  # frames whose pelvis the reach relief lowered
     pelvis_lowered_max_m: float = 0.0
     messages: list[str] = field(default_factory=list)
@@ -300,7 +314,9 @@ class DynamicResult:
                 f"{', '.join(f'{c * 1e3:.3g}' for c in self.pelvis_change_m)} mm/frame); ZMP RMS to desired "
                 f"{self.zmp_rms_error_m * 1e3:.1f} mm, min margin {self.zmp_min_margin_m * 1e3:.1f} mm, "
                 f"inside {self.zmp_in_support_fraction * 100:.1f}%, pelvis RMS to scaled actor "
-                f"{self.pelvis_rms_to_scaled_actor_m * 1e3:.1f} mm, {self.timings_s.get('total', float('nan')):.3f} s")
+                f"{self.pelvis_rms_to_scaled_actor_m * 1e3:.1f} mm, joint velocity limit exceeded "
+                f"{self.velocity_limit_violations} times (max {self.max_velocity_ratio:.2f} x v_max), "
+                f"{self.timings_s.get('total', float('nan')):.3f} s")
 
 
 # --------------------------------------------------------------------------------------------
@@ -1460,6 +1476,10 @@ def _map_dynamic_once(motion: RobotMotion, robot, opt: DynamicOptions, give_up: 
         zmp_undefined_frames=int(np.sum(supported & ~np.isfinite(e))),
         desired_zmp_min_margin_m=float(np.nanmin(margin_des)) if np.isfinite(margin_des).any() else float("nan"),
         messages=messages)
+    if T > 1:
+        ratio = robot.velocity_ratios(q_joints, rate, out.joint_names)
+        res.velocity_limit_violations = int(np.count_nonzero(ratio > 1.0 + VELOCITY_TOL))
+        res.max_velocity_ratio = float(ratio.max())
     timings["metrics"] += time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     return res

@@ -66,7 +66,7 @@ from .lower_body import (
 )
 from .nearest_rotation import nearest_rotations
 from .pivots import PivotOptions, YawTransform, find_pivots
-from .robot_model import RobotModel
+from .robot_model import VELOCITY_TOL, RobotModel
 from .robot_motion import RobotMotion
 from .second_core import beside
 from .support_phases import SupportOptions, SupportResult, actor_off_feet, detect_support
@@ -437,9 +437,8 @@ def map_kinematic(landmarks, robot: RobotModel, human_zmp: ZmpTrajectory | np.nd
     t0 = time.perf_counter()
     rep.position_limit_violations = int(np.count_nonzero(~robot.joints_within_limits(q)))
     if T > 1:
-        qd = np.abs(np.diff(q, axis=0)) * rate
-        ratio = qd / robot.v_max
-        over = ratio > 1.0 + 1e-6
+        ratio = robot.velocity_ratios(q, rate)
+        over = ratio > 1.0 + VELOCITY_TOL
         rep.velocity_limit_violations = int(over.sum())
         rep.max_velocity_ratio = float(ratio.max())
         rep.velocity_violations_by_joint = {robot.joint_names[j]: int(c) for j, c in enumerate(over.sum(axis=0)) if c}

@@ -168,11 +168,11 @@ def performance_figures(perf) -> dict:
 
 def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinematic: dict, dynamic: dict,
                      nakaoka: dict | None, performance: dict | None, timings: dict,
-                     outside_windows: list | None = None, inside_actor_on_feet: float | None = None) -> dict:
+                     outside_windows: list | None = None, plan: dict | None = None) -> dict:
     """The metrics.json of a clip: the one definition, for ``convert`` and for the graph's report.
     ``kinematic`` is KinematicReport.as_dict(); the others as dynamic_figures / performance_figures;
     ``outside_windows``: plan_windows.OutsideWindow list of the stable motion;
-    ``inside_actor_on_feet``: plan_windows.inside_where_actor_on_feet of the stable motion."""
+    ``plan``: plan_windows.plan_figures of the stable motion."""
     perf = performance or {}
     num = lambda v: None if v is None else float(v)  # noqa: E731
     return {
@@ -188,7 +188,9 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
         "planned_zmp_in_support_fraction": num(dynamic.get("zmp_in_support_fraction")),
         "planned_zmp_rms_to_desired_m": num(dynamic.get("zmp_rms_error_m")),
         "planned_zmp_outside_windows": None if outside_windows is None else [w.as_dict() for w in outside_windows],
-        "planned_zmp_in_support_fraction_actor_on_feet": num(inside_actor_on_feet),
+        "planned_zmp_in_support_fraction_actor_on_feet": num((plan or {}).get("planned_zmp_in_support_fraction_actor_on_feet")),
+        "planned_joint_velocity_violations": (plan or {}).get("planned_joint_velocity_violations"),
+        "planned_max_velocity_ratio": num((plan or {}).get("planned_max_velocity_ratio")),
         "actor_off_feet_windows": kinematic.get("actor_off_feet_windows"),
         "zmp_rms_error_m": num(perf.get("zmp_rms_error_m")),
         "measured_zmp_min_margin_m": num(perf.get("measured_zmp_min_margin_m")),
@@ -210,14 +212,14 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
 
 def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict, outside_windows: list | None = None,
                  robot_model=None) -> dict:
-    from .plan_windows import inside_where_actor_on_feet
+    from .plan_windows import plan_figures
 
     m = dyn.motion
-    on_feet = (None if robot_model is None or m.zmp_planned is None
-               else inside_where_actor_on_feet(m, robot_model, kin.report.actor_off_feet_windows))
+    plan = (None if robot_model is None or m.zmp_planned is None
+            else plan_figures(m, robot_model, kin.report.actor_off_feet_windows))
     return assemble_metrics(clip, robot, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
                             None if nak is None else dynamic_figures(nak),
-                            None if perf is None else performance_figures(perf), timings, outside_windows, on_feet)
+                            None if perf is None else performance_figures(perf), timings, outside_windows, plan)
 
 
 def write_clip_outputs(result: ClipResult, out_dir: str | Path) -> Path:

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .footprint import FEET, FOOT_BIT
+from .robot_model import VELOCITY_TOL
 from .support_phases import runs
 from .support_polygon import fraction_inside, lowest_corner_z, motion_margin
 
@@ -66,6 +67,17 @@ def inside_where_actor_on_feet(motion, robot, actor_off_feet: list | None) -> fl
     on its feet (actor_on_feet): what the plan achieves where the actor can be followed."""
     margin = motion_margin(motion, robot, np.asarray(motion.zmp_planned.xy, float))
     return fraction_inside(margin[actor_on_feet(motion.frame_count, motion.rate_hz, actor_off_feet)])
+
+
+def plan_figures(motion, robot, actor_off_feet: list | None) -> dict:
+    """The figures of a planned motion that need its frames, under their metrics.json names (the
+    one definition for ``convert`` and the graph's report): the planned share inside where the
+    actor is on its feet, and the joint velocity-limit violations (frame x joint) and the largest
+    speed / v_max of the plan."""
+    ratio = robot.velocity_ratios(motion.q_joints, motion.rate_hz, motion.joint_names)
+    return {"planned_zmp_in_support_fraction_actor_on_feet": inside_where_actor_on_feet(motion, robot, actor_off_feet),
+            "planned_joint_velocity_violations": int(np.count_nonzero(ratio > 1.0 + VELOCITY_TOL)),
+            "planned_max_velocity_ratio": float(ratio.max()) if ratio.size else 0.0}
 
 
 def outside_windows(motion, robot, sole_poses=None, pad_frames: int = 2,
@@ -143,4 +155,5 @@ def worst_windows(windows: list[OutsideWindow], count: int = 5) -> list[OutsideW
     return sorted(chosen, key=lambda w: w.start_s)
 
 
-__all__ = ["OutsideWindow", "actor_on_feet", "inside_where_actor_on_feet", "outside_windows", "worst_windows"]
+__all__ = ["OutsideWindow", "actor_on_feet", "inside_where_actor_on_feet", "outside_windows", "plan_figures",
+           "worst_windows"]

@@ -60,6 +60,7 @@ from .errors import ConfigError
 
 FEET = ("left", "right")
 SIDES = ("left", "right")
+VELOCITY_TOL = 1e-6  # velocity_ratios above 1 + this are over the limit
 ROBOTS_SUBDIR = Path("share") / "example-robot-data" / "robots"
 
 
@@ -614,6 +615,14 @@ class RobotModel:
 
     def arm_root_frame(self, side: str) -> str:
         return self.arm_chain(side).root_frame
+
+    def velocity_ratios(self, q_joints: np.ndarray, rate_hz: float, joint_names=None) -> np.ndarray:
+        """(T-1, n) joint speed over its velocity limit, |q[t+1] - q[t]| x rate / v_max, of a joint
+        trajectory (T, n) in the robot's joint order or in that of ``joint_names``; a ratio above
+        1 + VELOCITY_TOL is over the limit."""
+        q_joints = np.asarray(q_joints, float)
+        v_max = self.v_max if joint_names is None else self.v_max[[self.joint_index[n] for n in joint_names]]
+        return np.abs(np.diff(q_joints, axis=0)) * float(rate_hz) / v_max
 
     def joints_within_limits(self, q_joints: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """Boolean mask (..., nj) of joints inside their position limits."""

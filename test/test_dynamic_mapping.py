@@ -602,3 +602,33 @@ def test_a_reach_relief_round_is_kept_only_for_a_clear_gain(monkeypatch):
         res = dm._reach_relief_rounds(motion, None, DynamicOptions(reach_relief_rounds=1), run(first))
         assert (res.com_unreached_frames == trial) == kept, (first, trial)
         assert any(("not kept" in m) != kept for m in res.messages)
+
+
+def test_the_output_counts_its_joint_velocity_limit_violations(g1):
+    """The upper body passes through the dynamic mapping as the kinematic mapping gave it: a one-frame
+    bump of an arm joint there is two steps over its velocity limit in the stable motion, counted
+    in the result and named in its summary (a plan the legs re-solve can exceed the limits the
+    kinematic mapping kept: Talos salsa 336 joint steps, up to 15 x v_max)."""
+    motion = sway_motion(g1, duration_s=4.0, rate_hz=RATE)
+    clean = map_dynamic(motion, g1)
+    assert clean.velocity_limit_violations == 0 and 0.0 < clean.max_velocity_ratio < 1.0
+    names = list(motion.joint_names)
+    arm = names.index(g1.arm_joint_names["left"][0])
+    q = np.array(motion.q_joints, float)
+    t = len(q) // 2
+    bump = 3.0 * g1.v_max[g1.joint_index[names[arm]]] / RATE  # 3 x v_max for one frame step
+    q[t, arm] += bump
+    res = map_dynamic(dataclasses.replace(motion, q_joints=q), g1)
+    ratio = g1.velocity_ratios(res.motion.q_joints, RATE, res.motion.joint_names)
+    assert res.velocity_limit_violations == int(np.count_nonzero(ratio > 1.0 + 1e-6)) == 2
+    assert res.max_velocity_ratio == pytest.approx(float(ratio.max())) and res.max_velocity_ratio > 2.5
+    assert "joint velocity limit exceeded 2 times" in res.summary()
+
+
+def test_velocity_ratios_follow_the_given_joint_order(g1):
+    names = list(reversed(g1.joint_names[:4]))
+    q = np.zeros((3, 4))
+    q[1, 0] = g1.v_max[g1.joint_index[names[0]]] / 50.0  # half the limit at 100 Hz
+    ratio = g1.velocity_ratios(q, 100.0, names)
+    assert ratio.shape == (2, 4)
+    assert ratio[0, 0] == pytest.approx(2.0) and ratio[1, 0] == pytest.approx(2.0) and not ratio[:, 1:].any()

@@ -114,3 +114,9 @@ def test_an_actor_off_its_feet_is_named_and_left_out_of_the_on_feet_figure(plann
     assert inside_where_actor_on_feet(motion, robot, off) == pytest.approx(fraction_inside(margin[on]))
     assert inside_where_actor_on_feet(motion, robot, off) > planned.dynamic.zmp_in_support_fraction
     assert inside_where_actor_on_feet(motion, robot, None) == pytest.approx(planned.dynamic.zmp_in_support_fraction)
+
+
+def test_metrics_carry_the_plans_joint_velocity_figures(planned):
+    m, dyn = planned.metrics, planned.dynamic
+    assert m["planned_joint_velocity_violations"] == dyn.velocity_limit_violations
+    assert m["planned_max_velocity_ratio"] == pytest.approx(dyn.max_velocity_ratio) and dyn.max_velocity_ratio > 0

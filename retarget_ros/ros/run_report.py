@@ -91,7 +91,7 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
             say(f"image strip skipped: {exc}")
 
     from ..pipeline import assemble_metrics
-    from ..plan_windows import inside_where_actor_on_feet, outside_windows
+    from ..plan_windows import outside_windows, plan_figures
 
     kin_report = stage_metrics.get("kinematic_mapping", {})
     off_feet = kin_report.get("actor_off_feet_windows")
@@ -101,7 +101,7 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
                                kin_report, stage_metrics.get("dynamic_mapping", {}),
                                nakaoka_info, stage_metrics.get("performance"),
                                _stage_timings(stamps, kin_report, stage_metrics.get("dynamic_mapping", {})), windows,
-                               inside_where_actor_on_feet(stable, robot, off_feet) if planned else None)
+                               plan_figures(stable, robot, off_feet) if planned else None)
     metrics["figures"] = [p.name for p in made]
     metrics["output_bag"] = "run_bag"
     return metrics
