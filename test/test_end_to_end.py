@@ -12,7 +12,9 @@ REQUIRED = {"clip": str, "robot": str, "frames": int, "duration_s": float, "fell
             "zmp_in_support_fraction": float, "measured_zmp_min_margin_m": float, "zmp_rms_error_m": float,
             "planned_zmp_in_support_fraction": float, "planned_zmp_min_margin_m": float,
             "pelvis_rms_to_scaled_actor_m": float, "joint_limit_violations": int, "joint_velocity_violations": int,
-            "stance_foot_slide_max_m": float, "timings_s": dict}
+            "stance_foot_slide_max_m": float, "timings_s": dict,
+            "planned_zmp_in_support_fraction_actor_on_feet": float, "actor_off_feet_windows": list,
+            "planned_joint_velocity_violations": int, "planned_max_velocity_ratio": float}
 
 
 def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
@@ -28,6 +30,11 @@ def test_demo_default_clip_writes_a_full_report(tmp_path, domain_id, ros_env):
     assert metrics["frames"] == 500 and abs(metrics["duration_s"] - 5.0) < 1e-6
     assert metrics["joint_limit_violations"] == 0
     assert metrics["stance_foot_slide_max_m"] < 0.005
+    # the graph's report computes the plan's figures as convert does (plan_windows.plan_figures): the
+    # demo's actor stands on its feet throughout, and its plan keeps the joint velocity limits
+    assert metrics["actor_off_feet_windows"] == []
+    assert metrics["planned_zmp_in_support_fraction_actor_on_feet"] == metrics["planned_zmp_in_support_fraction"]
+    assert metrics["planned_joint_velocity_violations"] == 0 and 0 < metrics["planned_max_velocity_ratio"] < 1
     for stage in ("replay", "kinematic_mapping_node", "dynamic_mapping_service", "performance", "total"):
         assert metrics["timings_s"][stage] > 0, stage
     for fig in ("fig5_zmp_footprints.png", "fig6_com_zmp.png", "fig7_pelvis.png", "performance.png", "strip.png"):
