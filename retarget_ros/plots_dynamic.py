@@ -22,9 +22,10 @@ def _motion(m):
 
 
 def plot_com_zmp(result, path, title: str | None = None, margin_m: np.ndarray | None = None,
-                 first_s: float | None = None) -> Path:
+                 first_s: float | None = None, actor_off_feet: list | None = None) -> Path:
     """Fig. 6: CoM x/y, desired ZMP and multibody ZMP vs time. ``result``: DynamicResult or a
-    RobotMotion with com and zmp_planned filled."""
+    RobotMotion with com and zmp_planned filled. ``actor_off_feet``: the kinematic report's
+    windows ([start s, end s, distance m]) where the actor is not on its feet alone, shaded."""
     m = _motion(result)
     if m.com is None:
         raise ValueError("motion has no CoM: run the dynamic mapping first")
@@ -47,6 +48,10 @@ def plot_com_zmp(result, path, title: str | None = None, margin_m: np.ndarray | 
             ax.set_ylim(lo - pad, hi + pad)
         ax.set_ylabel(f"{axis} [m]")
         ax.grid(alpha=0.3)
+    for i, (start, end, _) in enumerate(actor_off_feet or ()):
+        for ax in axes:
+            ax.axvspan(start, end, color="tab:orange", alpha=0.15, lw=0,
+                       label="actor not on its feet alone" if i == 0 and ax is axes[0] else None)
     axes[0].legend(loc="upper right", fontsize=8)
     if margin_m is not None:
         ax = axes[2]

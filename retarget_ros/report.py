@@ -182,7 +182,8 @@ def clip_plots(result, out_dir: Path) -> list[Path]:
     support = getattr(result.kinematic, "support", None)
     made.append(plot_zmp_footprints(result.human_zmp.xy, support, result.dynamic.motion, robot_foot,
                                     out_dir / "fig5_zmp_footprints.png", title=f"{result.clip}: ZMP and footprints"))
-    made.append(plot_com_zmp(result.dynamic, out_dir / "fig6_com_zmp.png", title=f"{result.clip}: robot CoM and ZMP"))
+    made.append(plot_com_zmp(result.dynamic, out_dir / "fig6_com_zmp.png", title=f"{result.clip}: robot CoM and ZMP",
+                             actor_off_feet=result.kinematic.report.actor_off_feet_windows))
     made.append(plot_pelvis_comparison(result.dynamic, result.nakaoka, path=out_dir / "fig7_pelvis.png",
                                        title=f"{result.clip}: pelvis, proposed vs Nakaoka vs scaled actor"))
     if result.motion.has_force_plates:

@@ -499,6 +499,10 @@ def test_plots_write_files(g1, tmp_path):
     f6 = plot_com_zmp(a, tmp_path / "fig6.png", margin_m=motion_margin(a.motion, g1, a.motion.zmp_planned.xy))
     f7 = plot_pelvis_comparison(a, b, path=tmp_path / "fig7.png")
     assert f6.stat().st_size > 10_000 and f7.stat().st_size > 10_000
+    # the actor-off-feet windows shaded: the same figure with a band is a different image
+    shaded = plot_com_zmp(a, tmp_path / "fig6_shaded.png", actor_off_feet=[[1.0, 2.0, 0.3]])
+    plain = plot_com_zmp(a, tmp_path / "fig6_plain.png")
+    assert shaded.read_bytes() != plain.read_bytes()
 
 
 def test_real_clip_end_to_end_g1(data_dir):

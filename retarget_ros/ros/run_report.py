@@ -68,7 +68,10 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
         support = None
     made.append(plot_zmp_footprints(human_zmp, support, stable, (robot.foot_length, robot.foot_width),
                                     out / "fig5_zmp_footprints.png", title=f"{info.clip_id}: ZMP and footprints"))
-    made.append(plot_com_zmp(stable, out / "fig6_com_zmp.png", title=f"{info.clip_id} on {robot_name}: CoM and ZMP"))
+    kin_report = stage_metrics.get("kinematic_mapping", {})
+    off_feet = kin_report.get("actor_off_feet_windows")
+    made.append(plot_com_zmp(stable, out / "fig6_com_zmp.png", title=f"{info.clip_id} on {robot_name}: CoM and ZMP",
+                             actor_off_feet=off_feet))
     made.append(plot_pelvis_comparison(stable, nakaoka, path=out / "fig7_pelvis.png",
                                        title=f"{info.clip_id}: pelvis, proposed vs Nakaoka vs scaled actor"))
     if run.get("/human/force_plate_zmp"):
@@ -93,8 +96,6 @@ def build_report(bag: Path, out: Path, robot_name: str, stage_metrics: dict, sta
     from ..pipeline import assemble_metrics
     from ..plan_windows import outside_windows, plan_figures
 
-    kin_report = stage_metrics.get("kinematic_mapping", {})
-    off_feet = kin_report.get("actor_off_feet_windows")
     planned = stable.zmp_planned is not None
     windows = outside_windows(stable, robot, actor_off_feet=off_feet) if planned else None
     metrics = assemble_metrics(info.clip_id, robot_name, stable.frame_count, stable.rate_hz,
