@@ -166,6 +166,7 @@ class KinematicReport:
                 f"({self.swing_below_floor_frames} frames > {1000 * SWING_FLOOR_TOL_M:.0f} mm), "
                 f"hand err mean {self.hand_error_mean_mm:.1f} / p95 {self.hand_error_p95_mm:.1f} mm, "
                 f"{self.footprints} footprints, DS {100 * self.double_support_fraction:.0f}%, "
+                f"actor not on its feet alone {self.actor_off_feet_frames} frames, "
                 f"{self.frames / t if t > 0 else float('nan'):.0f} frames/s")
 
 
