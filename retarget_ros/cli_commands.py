@@ -118,10 +118,22 @@ def cmd_convert(args) -> int:
                 failures += 1
                 print(f"error: {exc}", file=sys.stderr)
                 continue
-            print(f"{src} -> {folder} ({dt:.1f} s): fell={metrics['fell']}, "
-                  f"ZMP in support {metrics['zmp_in_support_fraction']}, "
-                  f"planned min margin {1000 * metrics['planned_zmp_min_margin_m']:.1f} mm")
+            print(f"{src} -> {folder} ({dt:.1f} s): {_convert_summary(metrics)}")
     return 1 if failures else 0
+
+
+def _convert_summary(metrics: dict) -> str:
+    """One line of a converted clip's metrics.json: the plan, then the performance if run."""
+    inside, on_feet = metrics["planned_zmp_in_support_fraction"], metrics["planned_zmp_in_support_fraction_actor_on_feet"]
+    plan = f"planned ZMP inside {100 * inside:.1f} %"
+    if metrics.get("actor_off_feet_windows"):
+        plan += f" ({100 * on_feet:.1f} % where the actor is on its feet)"
+    plan += (f", min margin {1000 * metrics['planned_zmp_min_margin_m']:.1f} mm, joint velocity limit exceeded "
+             f"{metrics['planned_joint_velocity_violations']} times")
+    if metrics["fell"] is None:
+        return plan + "; not performed"
+    performed = f"fell ({metrics['fall_reason']})" if metrics["fell"] else "no fall"
+    return plan + f"; performed: {performed}, measured ZMP inside {100 * metrics['zmp_in_support_fraction']:.1f} %"
 
 
 def _load_robot_motion(path: str):

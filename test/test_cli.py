@@ -45,6 +45,11 @@ def test_map_kinematic_and_convert_on_a_bag(short_dance_bag, tmp_path, ros_env):
     assert header[:2] == ["time_s", "pelvis_x"] and header[-len(stable.joint_names):] == stable.joint_names
     for fig in ("fig5_zmp_footprints.png", "fig6_com_zmp.png", "fig7_pelvis.png"):
         assert (clip_dir / fig).is_file(), fig
+    # the printed line says what metrics.json says: the plan, then the performance
+    line = next(ln for ln in res.stdout.splitlines() if " -> " in ln)
+    assert f"planned ZMP inside {100 * metrics['planned_zmp_in_support_fraction']:.1f} %" in line, line
+    assert f"joint velocity limit exceeded {metrics['planned_joint_velocity_violations']} times" in line, line
+    assert ("no fall" if not metrics["fell"] else "fell (") in line and "measured ZMP inside" in line, line
 
     res = _cli(["perform", str(clip_dir / "stable_motion.npz"), "--robot", "g1", "--offline"], ros_env)
     assert res.returncode in (0, 1) and "ZMP inside" in res.stdout, res.stderr
