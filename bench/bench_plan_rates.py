@@ -62,8 +62,7 @@ def planned_inside(robots: list[str], clips: list[str], rates: list[float], prog
     --options; ``windows``: the windows outside the support printed after each run)."""
     from bench_real_clips import clip_runs
     from retarget_ros.pipeline import PipelineOptions, convert_clip
-    from retarget_ros.plan_windows import outside_windows
-    from retarget_ros.robot_model import RobotModel
+    from retarget_ros.plan_windows import OutsideWindow
 
     options = mapping_options(overrides)
     out: dict = {}
@@ -74,9 +73,9 @@ def planned_inside(robots: list[str], clips: list[str], rates: list[float], prog
             inside = 100.0 * res.dynamic.zmp_in_support_fraction
             out.setdefault((robot, clip), {})[rate] = inside
             progress(f"  {robot} {clip} {rate:g} Hz: {inside:.1f} % ({time.perf_counter() - t0:.0f} s)")
-            if windows:
-                for w in outside_windows(res.dynamic.motion, RobotModel.load(robot)):
-                    progress(f"      {w.describe()}")
+            if windows:  # convert_clip's, with their causes (the actor's included)
+                for w in res.metrics["planned_zmp_outside_windows"]:
+                    progress(f"      {OutsideWindow(**w).describe()}")
     return out
 
 

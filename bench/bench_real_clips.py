@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -112,11 +111,8 @@ def main() -> int:
     args = ap.parse_args()
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
-    from retarget_ros.plan_windows import outside_windows, worst_windows
+    from retarget_ros.plan_windows import OutsideWindow, worst_windows
     from retarget_ros.presets import load_preset
-    from retarget_ros.robot_model import RobotModel
-
-    robot_model = lru_cache(maxsize=None)(RobotModel.load)
 
     rates = [float(r) for r in args.control_rates.split(",")]
     gains = load_preset(args.preset).balance if args.preset else None
@@ -157,7 +153,7 @@ def main() -> int:
             spread[(clip, robot)] = "/".join("-" if f is None else f"{f:.2f}" for f in falls) + f" (median {median:.2f} s)"
             report(f"clip_{clip}_{robot}_on_fall_time_median", median, "s", note + f" over {args.control_rates} Hz "
                    "(no fall counts as the clip's length)")
-        windows = outside_windows(d.motion, robot_model(robot), actor_off_feet=res.kinematic.report.actor_off_feet_windows)
+        windows = [OutsideWindow(**w) for w in res.metrics["planned_zmp_outside_windows"]]  # convert_clip's
         print(f"{clip} {robot}: {time.perf_counter() - t0:.0f} s; plan over a joint velocity limit "
               f"{d.velocity_limit_violations} times (max {d.max_velocity_ratio:.1f} x v_max); planned ZMP outside in "
               f"{len(windows)} windows"

@@ -148,7 +148,7 @@ def convert_clip(source, robot: str | RobotModel = "g1", options: PipelineOption
         timings["performance"] = time.perf_counter() - t
         say(f"{clip}: performance in MuJoCo: {perf.summary()}")
 
-    metrics = clip_metrics(clip, robot_model.name, kin, dyn, nak, perf, timings, windows, robot_model)
+    metrics = clip_metrics(clip, robot_model, kin, dyn, nak, perf, timings, windows)
     return ClipResult(clip, robot_model.name, metrics, motion, landmarks, human_zmp, kin, dyn, nak, perf)
 
 
@@ -210,14 +210,13 @@ def assemble_metrics(clip: str, robot: str, frames: int, rate_hz: float, kinemat
     }
 
 
-def clip_metrics(clip: str, robot: str, kin, dyn, nak, perf, timings: dict, outside_windows: list | None = None,
-                 robot_model=None) -> dict:
+def clip_metrics(clip: str, robot: RobotModel, kin, dyn, nak, perf, timings: dict,
+                 outside_windows: list | None = None) -> dict:
     from .plan_windows import plan_figures
 
     m = dyn.motion
-    plan = (None if robot_model is None or m.zmp_planned is None
-            else plan_figures(m, robot_model, kin.report.actor_off_feet_windows))
-    return assemble_metrics(clip, robot, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
+    plan = None if m.zmp_planned is None else plan_figures(m, robot, kin.report.actor_off_feet_windows)
+    return assemble_metrics(clip, robot.name, m.frame_count, m.rate_hz, kin.report.as_dict(), dynamic_figures(dyn),
                             None if nak is None else dynamic_figures(nak),
                             None if perf is None else performance_figures(perf), timings, outside_windows, plan)
 

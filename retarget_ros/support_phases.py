@@ -417,7 +417,6 @@ def actor_off_feet(com_xy: np.ndarray, contact: dict[str, np.ndarray], sole_pos:
     flight and where the CoM is unknown), and the windows as inclusive frame pairs (NaN frames
     inside a window do not split it)."""
     com_xy = np.asarray(com_xy, float)
-    T = len(com_xy)
     points = {f: ([np.asarray(p, float)[:, :2] for p in contact_points[f]] if contact_points and contact_points.get(f)
                   else [np.asarray(sole_pos[f], float)[:, :2]]) for f in FEET}
     down = {f: np.asarray(contact[f], bool) for f in FEET}
