@@ -66,11 +66,11 @@ from .lower_body import (
 )
 from .nearest_rotation import nearest_rotations
 from .pivots import PivotOptions, YawTransform, find_pivots
-from .robot_model import VELOCITY_TOL, RobotModel
+from .robot_model import VELOCITY_TOL, RobotModel, rot_z
 from .robot_motion import RobotMotion
 from .second_core import beside
 from .support_phases import SupportOptions, SupportResult, actor_off_feet, detect_support
-from .support_polygon import lowest_corner_z, matrix_to_quat
+from .support_polygon import lowest_corner_z, matrix_to_quat, quat_to_matrix
 from .upper_body_ik import (
     HumanUpperBody,
     UpperBodyOptions,
@@ -521,21 +521,35 @@ def sole_poses(robot: RobotModel, motion: RobotMotion) -> tuple[np.ndarray, np.n
     return robot.sole_poses(motion.q_full_all())
 
 
+HEEL_UP_COS = float(np.cos(1e-3))  # a planned stance sole pitched more than 1 mrad has its heel raised
+
+
 def stance_errors(robot: RobotModel, motion: RobotMotion, poses=None) -> tuple[float, float, float]:
-    """(max horizontal slide of a stance sole from its footprint, max |sole z| in stance, max tilt
-    of a stance sole from level in rad), from whole-body forward kinematics of the motion's joint
-    angles and base (``poses``: sole_poses, if computed already)."""
+    """(max horizontal slide of a stance sole from its footprint, max height error in stance, max
+    tilt of a stance sole from its planned orientation in rad), from whole-body forward kinematics
+    of the motion's joint angles and base (``poses``: sole_poses, if computed already).
+
+    Measured where the sole is meant to touch the floor: at its centre while the planned sole is
+    flat, at its toe edge's midpoint while it pivots there before a lift-off (the planned heel
+    rise, lower_body.heel_rise: the centre rises and moves by design, the toe edge stays)."""
     pos, rot = sole_poses(robot, motion) if poses is None else poses
+    planned_R = {"left": quat_to_matrix(motion.left_foot_quat), "right": quat_to_matrix(motion.right_foot_quat)}
+    toe = np.array([0.5 * robot.foot_length, 0.0, 0.0])
     slide = height = tilt = 0.0
     for fp in motion.footprints:
         k = FEET.index(fp.foot)
-        p = pos[fp.start_frame:fp.end_frame + 1, k]
-        R = rot[fp.start_frame:fp.end_frame + 1, k]
+        sl = slice(fp.start_frame, fp.end_frame + 1)
+        p, R, Rp = pos[sl, k], rot[sl, k], planned_R[fp.foot][sl]
         if not len(p):
             continue
-        slide = max(slide, float(np.max(np.hypot(p[:, 0] - fp.position[0], p[:, 1] - fp.position[1]))))
-        height = max(height, float(np.max(np.abs(p[:, 2] - fp.position[2]))))
-        tilt = max(tilt, float(np.max(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))))
+        heel_up = Rp[:, 2, 2] < HEEL_UP_COS
+        c = np.where(heel_up[:, None], toe, 0.0)  # contact point in the sole frame
+        at = p + np.einsum("tij,tj->ti", R, c)
+        ref = fp.position + c @ rot_z(fp.yaw).T
+        slide = max(slide, float(np.max(np.hypot(at[:, 0] - ref[:, 0], at[:, 1] - ref[:, 1]))))
+        height = max(height, float(np.max(np.abs(at[:, 2] - ref[:, 2]))))
+        cos_rel = np.einsum("tij,tij->t", R, Rp)  # trace(Rp^T R) = 1 + 2 cos(angle)
+        tilt = max(tilt, float(np.max(np.arccos(np.clip((cos_rel - 1.0) / 2.0, -1.0, 1.0)))))
     return slide, height, tilt
 
 

@@ -14,7 +14,7 @@ from conftest import real_data_dir
 from synthetic_human import walk
 
 from retarget_ros.errors import InputError
-from retarget_ros.footprint import DOUBLE, LEFT, RIGHT, Footprint
+from retarget_ros.footprint import DOUBLE, FEET, LEFT, RIGHT, Footprint
 from retarget_ros.kinematic_mapping import KinematicOptions, map_kinematic
 from retarget_ros.robot_model import RobotModel
 from retarget_ros.support_phases import (
@@ -553,6 +553,32 @@ def test_synthetic_walk(name):
     assert swing_floor_depth(robot, res.motion).max() == pytest.approx(res.report.swing_below_floor_max_m)
     sunk = replace(res.motion, pelvis_position=res.motion.pelvis_position - np.array([0.0, 0.0, 0.05]))
     assert swing_floor_depth(robot, sunk).max() > res.report.swing_below_floor_max_m + 0.02
+
+
+
+def test_heel_rise_is_measured_at_the_toe_edge_it_pivots_on():
+    """A stance sole pivoting on its toe edge before a lift-off (heel_rise_s) lifts its centre by
+    design: the stance bound is checked where the sole touches, the toe edge, so a planned heel
+    rise is not reported as a slide; a sole that really leaves its footprint still is."""
+    from dataclasses import replace
+
+    from retarget_ros.kinematic_mapping import sole_poses, stance_errors
+    from retarget_ros.lower_body import LowerBodyOptions
+
+    robot = RobotModel.load("g1")
+    lm, zmp, _ = walk(rate_hz=120.0)
+    opts = KinematicOptions(clip="synthetic", lower=replace(LowerBodyOptions(), heel_rise_s=0.15))
+    res = map_kinematic(lm, robot, ZmpTrajectory(zmp, lm.rate_hz, "human-model"), opts)
+    assert res.lower.heel_rise_frames > 10
+    m = res.motion
+    pos, _ = sole_poses(robot, m)
+    centre_rise = max(float(np.max(pos[fp.start_frame:fp.end_frame + 1, FEET.index(fp.foot), 2] - fp.position[2]))
+                      for fp in m.footprints)
+    assert centre_rise > 0.01  # the sole centres do rise: a centre-based check would fail
+    _check(res, robot, "synthetic heel rise")
+    # the whole robot 2 cm up: every stance contact, the toe edges included, is off the floor
+    lifted = replace(m, pelvis_position=m.pelvis_position + np.array([0.0, 0.0, 0.02]))
+    assert 0.02 - 1e-6 < stance_errors(robot, lifted)[1] < 0.02 + res.report.stance_height_max_m + 1e-6
 
 
 # ------------------------------------------------------------------ real data
