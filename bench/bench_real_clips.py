@@ -4,6 +4,7 @@
         [--support-motion-cutoff-hz 5] [--support-motion-window-s 0.08]   (support_phases.SupportOptions)
         [--heading-rate-fraction 0.8] [--leg-velocity-fraction 1.0]   (lower_body.LowerBodyOptions)
         [--preset walk] [--control-rates 200,250,333] [--consistent-measurements on|off]
+        [--options '{"lower": {"heel_rise_s": 0.15}, "dynamic": {...}}']   (as bench_plan_rates --options)
 
 Per clip and robot (library path, no ROS graph): the planned multibody ZMP inside the support
 (the dynamic mapping's output, issue 6; in brackets over the frames where the actor stands on its
@@ -17,6 +18,7 @@ others are the whole recordings from ../shared/data (or RETARGET_DATA_DIR).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -72,26 +74,26 @@ def add_support_args(ap: argparse.ArgumentParser) -> None:
                     help="pivots.PivotOptions.rate_min (rad/s; 0: pivots kept in the actor motion; default: the option's)")
 
 
-def kinematic_options(args):
-    """KinematicOptions with the support and lower-body options given on the command line."""
+def kinematic_options(args, base=None):
+    """KinematicOptions (``base``, default the defaults) with the support and lower-body options
+    given on the command line."""
     from retarget_ros.kinematic_mapping import KinematicOptions
     from dataclasses import replace
 
-    from retarget_ros.lower_body import LowerBodyOptions
     from retarget_ros.pivots import PivotOptions
-    from retarget_ros.support_phases import SupportOptions
 
-    support = SupportOptions()
+    base = base or KinematicOptions()
+    support = replace(base.support)  # copies: the flags below set their fields
     if args.support_motion_cutoff_hz is not None:
         support.motion_cutoff_hz = args.support_motion_cutoff_hz
     if args.support_motion_window_s is not None:
         support.motion_window_s = args.support_motion_window_s
-    lower = LowerBodyOptions()
+    lower = replace(base.lower)
     if args.heading_rate_fraction is not None:
         lower.heading_rate_fraction = args.heading_rate_fraction
     if args.leg_velocity_fraction is not None:
         lower.leg_velocity_fraction = args.leg_velocity_fraction
-    options = KinematicOptions(support=support, lower=lower)
+    options = replace(base, support=support, lower=lower)
     if args.pivot_rate_min is not None:
         options.pivots = replace(options.pivots or PivotOptions(), rate_min=args.pivot_rate_min) if args.pivot_rate_min > 0 else None
     return options
@@ -107,14 +109,18 @@ def main() -> int:
                          "and its median (a falling performance is chaotic: single runs move by +-0.5 s)")
     ap.add_argument("--consistent-measurements", choices=("on", "off"), default=None,
                     help="sim param consistent_measurements (mujoco_robot.SIM_DEFAULTS; default: its default)")
+    ap.add_argument("--options", help="mapping option overrides as JSON, keys lower, support, dynamic "
+                                       "(bench_plan_rates.mapping_options); the flags above apply on top")
     add_support_args(ap)
     args = ap.parse_args()
+    from bench_plan_rates import mapping_options
     from retarget_ros.perform import perform
     from retarget_ros.pipeline import PipelineOptions, convert_clip
     from retarget_ros.plan_windows import OutsideWindow, worst_windows
     from retarget_ros.presets import load_preset
 
     rates = [float(r) for r in args.control_rates.split(",")]
+    mapping = mapping_options(json.loads(args.options) if args.options else None)
     gains = load_preset(args.preset).balance if args.preset else None
     sim_params = None if args.consistent_measurements is None else {
         "consistent_measurements": args.consistent_measurements == "on"}
@@ -123,7 +129,8 @@ def main() -> int:
     for robot, clip, source in clip_runs(args.robots, args.clips):
         t0 = time.perf_counter()
         res = convert_clip(source, robot, PipelineOptions(compare_nakaoka=True, perform=False, preset=args.preset,
-                                                          kinematic=kinematic_options(args), control_rate_hz=rates[0]))
+                                                          kinematic=kinematic_options(args, mapping["kinematic"]),
+                                                          dynamic=mapping["dynamic"], control_rate_hz=rates[0]))
         # the pipeline's performance (perform=True) is this one with the simulator's default params
         on = perform(res.dynamic.motion, robot, gains=gains, control_rate_hz=rates[0], sim_params=sim_params)
         off = perform(res.dynamic.motion, robot, enabled=OFF, control_rate_hz=rates[0], sim_params=sim_params)
