@@ -9,6 +9,9 @@ import time
 from pathlib import Path
 
 
+PRESET_HELP = "preset, config/presets/NAME.yaml or a path (walk: gait clips; g1: the G1, every clip)"
+
+
 def add_parsers(sub) -> None:
     f = sub.add_parser("fit-human", help="fit the simplified human model to force plates (paper Eq. 1)")
     f.add_argument("file", help="C3D with markers and force plates")
@@ -21,6 +24,7 @@ def add_parsers(sub) -> None:
     k.add_argument("--robot", default="g1")
     k.add_argument("--rate", type=float, default=100.0, help="robot motion rate (Hz)")
     k.add_argument("-o", "--output", required=True, help="output .npz")
+    k.add_argument("--preset", help=PRESET_HELP)
     k.set_defaults(func=cmd_map_kinematic)
 
     c = sub.add_parser("convert", help="the whole conversion without ROS, parallel over files")
@@ -30,7 +34,7 @@ def add_parsers(sub) -> None:
     c.add_argument("-j", "--jobs", type=int, default=2)
     c.add_argument("--no-perform", action="store_true", help="skip the MuJoCo performance")
     c.add_argument("--human-params", help="fitted human-model YAML")
-    c.add_argument("--preset", help="clip preset, config/presets/NAME.yaml or a path (e.g. walk: gait clips)")
+    c.add_argument("--preset", help=PRESET_HELP)
     c.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("perform", help="bridge and controller on a stored stable motion")
@@ -39,6 +43,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--open-loop", action="store_true", help="all balance controllers off")
     p.add_argument("--offline", action="store_true", help="in this process, without ROS")
     p.add_argument("--control-rate", type=float, default=200.0)
+    p.add_argument("--preset", help=PRESET_HELP)
     p.add_argument("--realtime", action="store_true", help="bridge in real time instead of lockstep")
     p.add_argument("--domain-id", type=int)
     p.add_argument("--timeout", type=float, default=600.0)
@@ -52,7 +57,7 @@ def add_parsers(sub) -> None:
     d.add_argument("--domain-id", type=int)
     d.add_argument("--timeout", type=float, default=900.0)
     d.add_argument("--no-video", action="store_true", help="skip the rendered image strip")
-    d.add_argument("--preset", help="clip preset, config/presets/NAME.yaml or a path (e.g. walk: gait clips)")
+    d.add_argument("--preset", help=PRESET_HELP)
     d.set_defaults(func=cmd_demo)
 
 
@@ -81,7 +86,12 @@ def cmd_map_kinematic(args) -> int:
     robot = RobotModel.load(args.robot)
     landmarks = HumanLandmarks.from_motion(motion)
     zmp = estimate_human_zmp(landmarks, motion)
-    result = map_kinematic(landmarks, robot, zmp, KinematicOptions(rate_hz=args.rate, clip=Path(args.source).stem))
+    options = KinematicOptions(rate_hz=args.rate, clip=Path(args.source).stem)
+    if args.preset:
+        from .presets import load_preset
+
+        options = load_preset(args.preset).kinematic_options(options)
+    result = map_kinematic(landmarks, robot, zmp, options)
     result.motion.clip = Path(args.source).stem
     result.motion.save_npz(args.output)
     print(result.report.summary())
@@ -156,13 +166,17 @@ def cmd_perform(args) -> int:
         from .perform import perform
         from .robot_model import RobotModel
 
-        result = perform(motion, RobotModel.load(args.robot), enabled=enabled, control_rate_hz=args.control_rate)
+        from .presets import load_preset
+
+        gains = load_preset(args.preset).balance if args.preset else None  # as convert's performance
+        result = perform(motion, RobotModel.load(args.robot), gains=gains, enabled=enabled,
+                         control_rate_hz=args.control_rate)
         print(result.summary())
         return 1 if result.fell else 0
     from .tools.performance import perform_in_graph
 
     metrics = perform_in_graph(motion, args.robot, enabled, args.control_rate, lockstep=not args.realtime,
-                               domain_id=args.domain_id, timeout_s=args.timeout)
+                               domain_id=args.domain_id, timeout_s=args.timeout, preset=args.preset)
     print(json.dumps(metrics, indent=2))
     return 1 if metrics.get("fell") else 0
 

@@ -152,14 +152,16 @@ Deviations from the paper for the real clips (each with its option; None/False/0
   and three single frames with out-of-reach swing targets (11.0-11.8 s).
 * Off by default (measured no better): ``smooth_pelvis_hz`` (a low-pass of the final pelvis),
   ``pelvis_fix_max_up_m`` (no raising in the fix).
-* Off by default, but better together (the walk preset's): ``heel_rise_s`` (the trailing sole
-  pivots on its toe edge before a lift-off, :func:`heel_rise`), ``swing_lift_sunk_soles``,
-  ``swing_clearance_m`` (a smooth mid-swing lift) and ``max_step_forward`` 0.5. Measured in session 15
-  with a 0.04 m clearance: mean planned inside over 90-120 Hz G1 modern 89.8 -> 92.1 %, salsa
-  69.7 -> 74.1 %, walk 96.3 -> 99.7 %, Talos within -0.4..+0.7; every median fall later (G1
-  walk 0.74 -> 2.38 s). Not adopted: on the whole salsa's deep squat (6.83-6.94 s, a one-frame
-  re-footing) a stance sole then slides 20 mm (G1) / 14 mm (Talos), over issue 5's 5 mm bound,
-  and the option values that keep it under are scattered (README, "What still fails").
+* Off by default, but better together (the walk and g1 presets', config/presets/): ``heel_rise_s``
+  (the trailing sole pivots on its toe edge before a lift-off, :func:`heel_rise`),
+  ``swing_lift_sunk_soles``, ``swing_clearance_m`` (a smooth mid-swing lift) and
+  ``max_step_forward`` 0.5. Measured at commit 9d68883 with a 0.04 m clearance: mean planned
+  inside over 90-120 Hz G1 modern 89.8 -> 92.1 %, salsa 69.7 -> 74.1 %, walk 96.3 -> 99.7 %,
+  Talos within -0.4..+0.7; every median fall later (G1 walk 0.74 -> 2.38 s). Not adopted: on the
+  whole salsa's deep squat (6.83-6.94 s, a one-frame re-footing) a stance sole then slides 20 mm
+  (G1) / 14 mm (Talos), over issue 5's 5 mm bound, and the option values that keep it under are
+  scattered (README, "What still fails"); and together they take the G1 conversion at 120 Hz
+  from 1232 to 736 frames/s (the g1 preset's header).
 """
 
 from __future__ import annotations

@@ -461,6 +461,28 @@ def test_zmp_ramp_in_limits_the_start_push_and_reaches_full_gain():
     assert rate_late[0.25] == pytest.approx(rate_late[0.0]) and rate_late[0.0] == pytest.approx(0.02)
 
 
+def test_g1_preset_lifts_the_swings_and_switches_on_the_capture_point_steps():
+    """config/presets/g1.yaml: the walk preset's lower-body options and gains, the second pass kept;
+    a conversion with it maps other swings than one without (its higher swing clearance)."""
+    from retarget_ros.dynamic_mapping import DynamicOptions
+    from retarget_ros.pipeline import PipelineOptions, convert_clip
+    from retarget_ros.presets import load_preset
+    from retarget_ros.ros.clip_source import load_mocap_motion
+
+    g1, walk = load_preset("g1"), load_preset("walk")
+    assert g1.lower_body == walk.lower_body and g1.balance == walk.balance
+    assert g1.dynamic_options().second_pass_below == DynamicOptions().second_pass_below is not None
+    assert g1.balance["enabled"]["step_adjust"] is True
+    clip = load_mocap_motion(DEFAULT_CLIP).slice(0, 360)  # 3 s, with steps
+    quick = dict(compare_nakaoka=False, perform=False)
+    with_preset = convert_clip(clip, "g1", PipelineOptions(preset="g1", **quick))
+    without = convert_clip(clip, "g1", PipelineOptions(**quick))
+    lift = {name: max(float(np.max(getattr(r.kinematic.motion, f"{f}_foot_position")[:, 2])) for f in ("left", "right"))
+            for name, r in (("preset", with_preset), ("none", without))}
+    assert lift["preset"] > lift["none"] + 0.01, lift
+    assert not np.allclose(with_preset.dynamic.motion.q_joints, without.dynamic.motion.q_joints)
+
+
 def test_walk_preset_loads_and_applies():
     from retarget_ros.errors import ConfigError
     from retarget_ros.presets import load_preset

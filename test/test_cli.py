@@ -53,3 +53,9 @@ def test_map_kinematic_and_convert_on_a_bag(short_dance_bag, tmp_path, ros_env):
 
     res = _cli(["perform", str(clip_dir / "stable_motion.npz"), "--robot", "g1", "--offline"], ros_env)
     assert res.returncode in (0, 1) and "ZMP inside" in res.stdout, res.stderr
+    # a preset's gains reach the performance, and its lower-body options the kinematic mapping
+    res_g1 = _cli(["perform", str(clip_dir / "stable_motion.npz"), "--robot", "g1", "--offline", "--preset", "g1"], ros_env)
+    assert res_g1.returncode in (0, 1) and "ZMP inside" in res_g1.stdout and res_g1.stdout != res.stdout, res_g1.stderr
+    npz_g1 = tmp_path / "kin_g1.npz"
+    assert _cli(["map-kinematic", str(short_dance_bag), "-o", str(npz_g1), "--preset", "g1"], ros_env).returncode == 0
+    assert not np.allclose(RobotMotion.load_npz(npz_g1).q_joints, kin.q_joints)

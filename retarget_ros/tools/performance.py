@@ -13,7 +13,8 @@ from .graph_probe import GraphProbe
 
 
 def perform_in_graph(motion, robot: str, enabled: dict, control_rate_hz: float = 200.0, lockstep: bool = True,
-                     domain_id: int | None = None, timeout_s: float = 600.0, echo_logs: bool = True) -> dict:
+                     domain_id: int | None = None, timeout_s: float = 600.0, echo_logs: bool = True,
+                     preset: str | None = None) -> dict:
     from retarget_msgs.msg import RobotMotion as RobotMotionMsg
     from std_msgs.msg import String
 
@@ -26,7 +27,7 @@ def perform_in_graph(motion, robot: str, enabled: dict, control_rate_hz: float =
         "balance_controller": {"control_rate_hz": control_rate_hz,
                                **{f"{k}_enabled": bool(v) for k, v in enabled.items()}},
     }
-    nodes = graph_nodes(["robot_bridge", "balance_controller"], robot=robot, overrides=overrides)
+    nodes = graph_nodes(["robot_bridge", "balance_controller"], robot=robot, overrides=overrides, preset=preset)
     graph = Graph(nodes, domain_id=domain_id, echo_logs=echo_logs)
     result: dict = {}
     done = threading.Event()
