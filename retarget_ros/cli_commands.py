@@ -164,9 +164,8 @@ def cmd_perform(args) -> int:
     enabled = open_loop() if args.open_loop else {k: True for k in ("pelvis_zmp", "orientation", "foot_impedance")}
     if args.offline:
         from .perform import perform
-        from .robot_model import RobotModel
-
         from .presets import load_preset
+        from .robot_model import RobotModel
 
         gains = load_preset(args.preset).balance if args.preset else None  # as convert's performance
         result = perform(motion, RobotModel.load(args.robot), gains=gains, enabled=enabled,
