@@ -483,6 +483,21 @@ def test_g1_preset_lifts_the_swings_and_switches_on_the_capture_point_steps():
     assert not np.allclose(with_preset.dynamic.motion.q_joints, without.dynamic.motion.q_joints)
 
 
+def test_a_preset_extends_another_and_a_loop_is_named(tmp_path):
+    from retarget_ros.errors import ConfigError
+    from retarget_ros.presets import load_preset
+
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(f"/**:\n  ros__parameters:\n    extends: {b}\n    lower_body: {{heel_rise_s: 0.1}}\n")
+    b.write_text("/**:\n  ros__parameters:\n    extends: walk\n    balance: {pelvis_zmp: {zmp_ramp_s: 0.5}}\n")
+    p, walk = load_preset(str(a)), load_preset("walk")
+    assert p.lower_body["heel_rise_s"] == 0.1 and p.lower_body["max_step_forward"] == walk.lower_body["max_step_forward"]
+    assert p.balance["pelvis_zmp"]["zmp_ramp_s"] == 0.5 and p.balance["enabled"] == walk.balance["enabled"]
+    b.write_text(f"/**:\n  ros__parameters:\n    extends: {a}\n")
+    with pytest.raises(ConfigError, match="loop"):
+        load_preset(str(a))
+
+
 def test_walk_preset_loads_and_applies():
     from retarget_ros.errors import ConfigError
     from retarget_ros.presets import load_preset

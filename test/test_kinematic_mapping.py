@@ -555,7 +555,6 @@ def test_synthetic_walk(name):
     assert swing_floor_depth(robot, sunk).max() > res.report.swing_below_floor_max_m + 0.02
 
 
-
 def test_heel_rise_is_measured_at_the_toe_edge_it_pivots_on():
     """A stance sole pivoting on its toe edge before a lift-off (heel_rise_s) lifts its centre by
     design: the stance bound is checked where the sole touches, the toe edge, so a planned heel
